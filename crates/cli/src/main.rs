@@ -1,0 +1,2 @@
+//! The `dreb` command line.
+fn main() {}

@@ -1,0 +1,1 @@
+//! Element energies and sparse assembly with a fixed pattern.

@@ -1,0 +1,1 @@
+//! Deterministic mesh generators with resolution parameters.

@@ -1,0 +1,1 @@
+//! Mesh and point-cloud files: OBJ, PLY (ASCII and binary) and OFF.

@@ -1,0 +1,48 @@
+//! Geometry and numerics shared by the three dreb solvers.
+//!
+//! `geom-common` holds what the Koiter shell (`shell-koiter`), the isometric
+//! point-cloud shell (`mls-isometry`) and the virtual elastic objects
+//! (`veo-quasistatic`) all stand on:
+//!
+//! - [`mesh`]: [`TriMesh`], a validated triangle mesh, and [`topology`]: its
+//!   edges, edge–face incidence, the mid-edge bending stencil (opposite vertices),
+//!   boundary loops and vertex–face incidence, built once.
+//! - [`io`]: OBJ and PLY reading and writing (texture coordinates kept).
+//! - [`generators`]: deterministic meshes (grids, disks, annuli, cylinders,
+//!   icospheres) with resolution parameters, and seeded jitter.
+//! - [`point_cloud`]: point clouds with attributes and seeded sampling.
+//! - [`neighborhood`]: k-nearest-neighbour, radius and mesh k-ring
+//!   neighbourhoods, and per-neighbourhood rest coordinates.
+//! - [`mls`]: moving-least-squares deformation gradients (thesis eq. 3.1 and
+//!   the closed form below it) with their constant derivative ∂F/∂y.
+//! - [`assembly`], [`linear_solver`], [`newton`]: element energies, sparse
+//!   assembly with a fixed pattern, sparse Cholesky with symbolic reuse and a
+//!   diagonal-shift fallback, and a Newton minimiser with line search.
+//!
+//! All errors are variants of [`Error`].
+//!
+//! ## References
+//! - \[Chen2022\] H. Chen, *Discrete Representation of Elastic Bodies for
+//!   Physical Simulation*, PhD dissertation, 2022 ("thesis" in doc comments).
+#![warn(missing_docs, rustdoc::broken_intra_doc_links)]
+
+pub mod assembly;
+pub mod error;
+pub mod generators;
+pub mod io;
+pub mod linear_solver;
+pub mod mesh;
+pub mod mls;
+pub mod neighborhood;
+pub mod newton;
+pub mod point_cloud;
+pub mod sampling;
+pub mod tangent_plane;
+#[cfg(any(test, feature = "test-utils"))]
+pub mod testing;
+pub mod topology;
+
+pub use error::{Error, MeshProblem, Result};
+pub use mesh::{MeshValidation, TexCoords, TriMesh};
+pub use point_cloud::PointCloud;
+pub use topology::MeshTopology;

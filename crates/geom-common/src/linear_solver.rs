@@ -1,0 +1,1 @@
+//! Sparse Cholesky with symbolic reuse and a diagonal-shift fallback.

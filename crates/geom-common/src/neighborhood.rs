@@ -1,0 +1,1 @@
+//! Neighbourhood queries: k nearest neighbours, radius, mesh k-ring.

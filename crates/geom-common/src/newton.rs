@@ -1,0 +1,1 @@
+//! Newton minimisation with a backtracking line search.

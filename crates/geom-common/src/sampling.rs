@@ -1,0 +1,1 @@
+//! Seeded sampling of mesh surfaces and volumes into point clouds.

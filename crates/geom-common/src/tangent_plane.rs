@@ -1,0 +1,1 @@
+//! Per-neighbourhood rest coordinates: tangent-plane fit or a given flat pattern.

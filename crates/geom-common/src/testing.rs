@@ -1,0 +1,1 @@
+//! Finite-difference derivative checks for tests (feature `test-utils`).
