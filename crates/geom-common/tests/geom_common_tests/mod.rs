@@ -1,0 +1,9 @@
+mod assembly;
+mod generators;
+mod io;
+mod linear_solver;
+mod mesh;
+mod mls;
+mod neighborhood;
+mod newton;
+mod sampling;
