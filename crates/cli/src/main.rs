@@ -1,2 +1,58 @@
-//! The `dreb` command line.
-fn main() {}
+//! The `dreb` command line: runs scene files, validates them, inspects meshes.
+//!
+//! Errors print as `error: …` with their cause chain and exit with code 1;
+//! usage errors exit with code 2 (clap's convention).
+
+mod args;
+mod mesh_info;
+mod run;
+mod scene;
+
+use std::process::ExitCode;
+
+use clap::Parser;
+
+use args::{Cli, Command, MeshCommand};
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    init_logging(cli.verbose, cli.quiet);
+    match dispatch(cli.command) {
+        Ok(code) => code,
+        Err(err) => {
+            eprintln!("error: {err:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
+    match command {
+        Command::Run {
+            scene,
+            out,
+            force,
+            overrides,
+        } => run::run(&scene, out.as_deref(), force, &overrides),
+        Command::Validate { scene, overrides } => run::validate(&scene, &overrides),
+        Command::Mesh {
+            command: MeshCommand::Info { file, json },
+        } => mesh_info::mesh_info(&file, json),
+    }
+}
+
+fn init_logging(verbose: u8, quiet: bool) {
+    let level = match (quiet, verbose) {
+        (true, _) => "error",
+        (false, 0) => "warn",
+        (false, 1) => "debug",
+        (false, _) => "trace",
+    };
+    let filter = tracing_subscriber::EnvFilter::try_from_env("DREB_LOG")
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(level));
+    tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .without_time()
+        .init();
+}

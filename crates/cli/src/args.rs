@@ -1,0 +1,70 @@
+//! Command-line arguments of `dreb`.
+
+use std::path::PathBuf;
+
+use clap::{Parser, Subcommand};
+
+/// Discrete Representation of Elastic Bodies: run shell, isometric-shell and
+/// elastic-object scenes, check them, inspect meshes.
+#[derive(Debug, Parser)]
+#[command(name = "dreb", version, about, propagate_version = true)]
+pub struct Cli {
+    /// More log output (-v: debug, -vv: trace).
+    #[arg(short, long, global = true, action = clap::ArgAction::Count)]
+    pub verbose: u8,
+    /// Only errors.
+    #[arg(short, long, global = true, conflicts_with = "verbose")]
+    pub quiet: bool,
+    /// What to do.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Run a scene file.
+    Run {
+        /// The scene (TOML).
+        scene: PathBuf,
+        /// Output folder (default: runs/<scene name>/<UTC timestamp>/).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Write into an output folder that already exists.
+        #[arg(long)]
+        force: bool,
+        /// Override a scene value, e.g. `--set material.thickness=1e-4`
+        /// (the value is TOML; bare words are strings). Repeatable.
+        #[arg(long = "set", value_name = "KEY.PATH=VALUE")]
+        overrides: Vec<String>,
+    },
+    /// Parse and check a scene without running it: keys, ranges, and the
+    /// geometry it loads.
+    Validate {
+        /// The scene (TOML).
+        scene: PathBuf,
+        /// Override a scene value, as for `run`. Repeatable.
+        #[arg(long = "set", value_name = "KEY.PATH=VALUE")]
+        overrides: Vec<String>,
+    },
+    /// Mesh utilities.
+    Mesh {
+        /// What to do with the mesh.
+        #[command(subcommand)]
+        command: MeshCommand,
+    },
+}
+
+/// `dreb mesh …`.
+#[derive(Debug, Subcommand)]
+pub enum MeshCommand {
+    /// Print counts, boundary loops, genus, bounding box and every validation
+    /// problem; exit code 1 if the mesh is invalid.
+    Info {
+        /// An OBJ, PLY or OFF file.
+        file: PathBuf,
+        /// Print JSON instead of text.
+        #[arg(long)]
+        json: bool,
+    },
+}

@@ -1,0 +1,146 @@
+//! `dreb validate` and `dreb run` on scene files: good scenes pass, bad ones
+//! give a clear message and a non-zero exit code, never a panic.
+
+use dreb_tests::{dreb, dreb_in, test_scene};
+
+fn validate(scene: &str, extra: &[&str]) -> dreb_tests::Output {
+    let path = test_scene(scene);
+    let mut args = vec!["validate", path.to_str().expect("UTF-8 path")];
+    args.extend_from_slice(extra);
+    dreb(&args)
+}
+
+#[test]
+fn good_scenes_of_every_kind_validate() {
+    let out = validate("shell_grid.toml", &[]);
+    out.expect_code(0);
+    // An 8 × 4 grid: 9 · 5 vertices, 2 · 32 faces.
+    assert!(out.stdout.contains("valid shell scene `shell_grid` (mesh with 45 vertices and 64 faces)"), "{}", out.stdout);
+
+    let out = validate("isometry_plane.toml", &[]);
+    out.expect_code(0);
+    assert!(out.stdout.contains("valid isometry scene `isometry_plane` (mesh with 961 vertices and 1800 faces)"), "{}", out.stdout);
+
+    let out = validate("veo_sphere.toml", &[]);
+    out.expect_code(0);
+    assert!(out.stdout.contains("valid veo scene `veo_sphere` (400 points)"), "{}", out.stdout);
+}
+
+/// Runs `validate` on a bad scene and returns its stderr after checking the
+/// exit code and the `error:` prefix.
+fn rejected(scene: &str, extra: &[&str]) -> String {
+    let out = validate(scene, extra);
+    out.expect_code(1);
+    assert!(out.stderr.starts_with("error: "), "{}", out.stderr);
+    assert!(out.stderr.contains(scene), "the message names the file: {}", out.stderr);
+    out.stderr
+}
+
+#[test]
+fn malformed_toml_names_the_line() {
+    let err = rejected("malformed.toml", &[]);
+    assert!(err.contains("invalid TOML") && err.contains("line 3"), "{err}");
+}
+
+#[test]
+fn missing_mesh_file_is_named() {
+    let err = rejected("missing_mesh.toml", &[]);
+    assert!(err.contains("does_not_exist.obj"), "{err}");
+}
+
+#[test]
+fn non_manifold_mesh_is_rejected_with_the_vertex() {
+    let err = rejected("non_manifold.toml", &[]);
+    assert!(err.contains("arcsim_robe.obj") && err.contains("non-manifold"), "{err}");
+    assert!(err.contains("and 4 more problems"), "{err}");
+}
+
+#[test]
+fn out_of_range_values_name_the_key_path() {
+    let err = rejected("poisson_out_of_range.toml", &[]);
+    assert!(err.contains("`material.poisson` = 0.6"), "{err}");
+    let err = rejected("negative_dt.toml", &[]);
+    assert!(err.contains("`time.dt` = -0.001"), "{err}");
+}
+
+#[test]
+fn unknown_keys_are_rejected_with_their_path() {
+    let err = rejected("unknown_key.toml", &[]);
+    assert!(err.contains("key `material`") && err.contains("unknown field `young_modulus`"), "{err}");
+    let err = rejected("unknown_mesh_key.toml", &[]);
+    assert!(err.contains("key `mesh`") && err.contains("unknown field `spacing`"), "{err}");
+    let err = rejected("unknown_kind.toml", &[]);
+    assert!(err.contains("unknown kind `membrane`"), "{err}");
+}
+
+#[test]
+fn overrides_are_applied_and_checked() {
+    let out = validate("shell_grid.toml", &["--set", "mesh.nx=10"]);
+    out.expect_code(0);
+    assert!(out.stdout.contains("mesh with 55 vertices and 80 faces"), "{}", out.stdout);
+
+    let err = rejected("shell_grid.toml", &["--set", "material.poisson=0.5"]);
+    assert!(err.contains("`material.poisson` = 0.5"), "{err}");
+    let err = rejected("shell_grid.toml", &["--set", "material.colour=red"]);
+    assert!(err.contains("unknown field `colour`"), "{err}");
+    let err = rejected("shell_grid.toml", &["--set", "material.thickness"]);
+    assert!(err.contains("KEY.PATH=VALUE"), "{err}");
+}
+
+#[test]
+fn run_writes_the_resolved_scene_and_a_report() {
+    let dir = tempfile::tempdir().expect("temporary folder");
+    let out_dir = dir.path().join("run");
+    let scene = test_scene("shell_grid.toml");
+    let out = dreb(&[
+        "run",
+        scene.to_str().unwrap(),
+        "--out",
+        out_dir.to_str().unwrap(),
+        "--set",
+        "material.thickness=2e-3",
+    ]);
+    // No solver is built yet: the run fails cleanly, and says so.
+    out.expect_code(1);
+    assert!(out.stderr.contains("not built yet"), "{}", out.stderr);
+
+    let resolved = std::fs::read_to_string(out_dir.join("scene.toml")).expect("scene.toml");
+    assert!(resolved.starts_with("kind = \"shell\"\nname = \"shell_grid\""), "{resolved}");
+    assert!(resolved.contains("thickness = 0.002"), "override kept: {resolved}");
+    assert!(resolved.contains("diagonals = \"alternating\""), "{resolved}");
+
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out_dir.join("report.json")).expect("report"))
+            .expect("report.json is JSON");
+    assert_eq!(report["status"], "failed");
+    assert_eq!(report["kind"], "shell");
+    assert_eq!(report["geometry"]["vertices"], 45);
+    assert!(report["error"].as_str().unwrap().contains("not built yet"));
+
+    // The resolved scene is itself a valid scene, runnable from anywhere.
+    let out = dreb_in(dir.path(), &["validate", out_dir.join("scene.toml").to_str().unwrap()]);
+    out.expect_code(0);
+
+    // The folder now exists: a second run refuses it unless --force.
+    let again = dreb(&["run", scene.to_str().unwrap(), "--out", out_dir.to_str().unwrap()]);
+    again.expect_code(1);
+    assert!(again.stderr.contains("already exists"), "{}", again.stderr);
+    let forced = dreb(&["run", scene.to_str().unwrap(), "--out", out_dir.to_str().unwrap(), "--force"]);
+    forced.expect_code(1);
+    assert!(forced.stderr.contains("not built yet"), "{}", forced.stderr);
+}
+
+#[test]
+fn resolved_paths_are_absolute() {
+    let dir = tempfile::tempdir().expect("temporary folder");
+    let out_dir = dir.path().join("run");
+    let scene = test_scene("isometry_plane.toml");
+    dreb(&["run", scene.to_str().unwrap(), "--out", out_dir.to_str().unwrap()]).expect_code(1);
+    let resolved = std::fs::read_to_string(out_dir.join("scene.toml")).expect("scene.toml");
+    let table: toml::Table = resolved.parse().expect("resolved scene is TOML");
+    let path = table["mesh"]["path"].as_str().expect("mesh.path");
+    assert!(std::path::Path::new(path).is_absolute(), "{path}");
+    assert!(std::path::Path::new(path).exists(), "{path}");
+    // The tolerance default and the given values are all present.
+    assert_eq!(table["projection"]["max_iterations"].as_integer(), Some(3));
+}
