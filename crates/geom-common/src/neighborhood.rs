@@ -326,7 +326,7 @@ fn ball(
 /// Checks for coincident points and drops the distances.
 fn finish(i: usize, candidates: Vec<(f64, usize)>) -> Result<Vec<usize>> {
     match candidates.first() {
-        Some(&(d2, j)) if d2 == 0.0 => Err(Error::DuplicatePoints {
+        Some(&(0.0, j)) => Err(Error::DuplicatePoints {
             first: i.min(j),
             second: i.max(j),
         }),
