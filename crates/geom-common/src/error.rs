@@ -178,6 +178,18 @@ pub enum Error {
         /// Estimated 2-norm condition number (∞ when exactly singular).
         condition: f64,
     },
+    /// An MLS weight is negative or not finite.
+    #[error(
+        "MLS weight of neighbour {neighbour} of point {point} is {weight} (must be finite and ≥ 0)"
+    )]
+    InvalidWeight {
+        /// Point index.
+        point: usize,
+        /// Neighbour index.
+        neighbour: usize,
+        /// The weight.
+        weight: f64,
+    },
 
     // ----- sparse linear algebra and Newton ---------------------------------
     /// The matrix handed to the Cholesky factorisation is not positive definite.
