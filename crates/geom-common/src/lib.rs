@@ -12,7 +12,8 @@
 //!   icospheres) with resolution parameters, and seeded jitter.
 //! - [`point_cloud`]: point clouds with attributes and seeded sampling.
 //! - [`neighborhood`]: k-nearest-neighbour, radius and mesh k-ring
-//!   neighbourhoods, and per-neighbourhood rest coordinates.
+//!   neighbourhoods; [`tangent_plane`]: per-neighbourhood rest coordinates
+//!   (plane fit or a flat pattern).
 //! - [`mls`]: moving-least-squares deformation gradients (thesis eq. 3.1 and
 //!   the closed form below it) with their constant derivative ∂F/∂y.
 //! - [`assembly`], [`linear_solver`], [`newton`]: element energies, sparse
