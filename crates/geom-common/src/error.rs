@@ -129,10 +129,31 @@ pub enum Error {
         message: String,
     },
     /// The file extension names no format this crate reads or writes.
-    #[error("{}: unsupported mesh format (expected .obj or .ply)", path.display())]
+    #[error(
+        "{}: unsupported mesh format (reads .obj, .ply and .off; writes .obj and .ply)",
+        path.display()
+    )]
     UnsupportedFormat {
         /// The file.
         path: PathBuf,
+    },
+    /// A mesh file parsed, but its contents do not form a valid [`crate::TriMesh`];
+    /// `source` is the [`Error::InvalidMesh`] (or [`Error::EmptyMesh`], …) found.
+    #[error("{}: {source}", path.display())]
+    InvalidMeshFile {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong with the mesh.
+        source: Box<Error>,
+    },
+    /// The data cannot be represented in the requested file format (e.g. an
+    /// attribute name that is not a PLY identifier).
+    #[error("{}: cannot write: {message}", path.display())]
+    Unwritable {
+        /// The file.
+        path: PathBuf,
+        /// What cannot be written.
+        message: String,
     },
 
     // ----- point clouds and neighbourhoods -------------------------------
