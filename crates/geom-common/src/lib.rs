@@ -7,7 +7,8 @@
 //! - [`mesh`]: [`TriMesh`], a validated triangle mesh, and [`topology`]: its
 //!   edges, edge–face incidence, the mid-edge bending stencil (opposite vertices),
 //!   boundary loops and vertex–face incidence, built once.
-//! - [`io`]: OBJ and PLY reading and writing (texture coordinates kept).
+//! - [`io`]: OBJ, PLY (ASCII and binary) and OFF reading, OBJ and PLY writing
+//!   (texture coordinates kept).
 //! - [`generators`]: deterministic meshes (grids, disks, annuli, cylinders,
 //!   icospheres) with resolution parameters, and seeded jitter.
 //! - [`point_cloud`]: point clouds with attributes and seeded sampling.
