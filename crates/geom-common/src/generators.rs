@@ -1,1 +1,0 @@
-//! Deterministic mesh generators with resolution parameters.
