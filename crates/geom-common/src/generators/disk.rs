@@ -1,5 +1,6 @@
 //! Disks and (half) annuli triangulated between concentric vertex rings.
 
+use std::cmp::Ordering;
 use std::f64::consts::{PI, TAU};
 
 use nalgebra::Vector3;
@@ -47,7 +48,7 @@ pub fn disk(radius: f64, rings: usize) -> Result<TriMesh> {
     for k in 2..=rings {
         let inner: Vec<usize> = (ring_starts[k - 1]..ring_starts[k]).collect();
         let outer: Vec<usize> = (ring_starts[k]..ring_starts[k] + 6 * k).collect();
-        zip_rings(&inner, &outer, RingShape::Full, &mut faces);
+        zip_rings(&positions, &inner, &outer, RingShape::Full, &mut faces);
     }
     TriMesh::try_new(positions, faces)
 }
@@ -65,8 +66,13 @@ pub fn disk(radius: f64, rings: usize) -> Result<TriMesh> {
 ///
 /// Consecutive rings are joined by a strip of `n_k + n_{k+1}` triangles
 /// built by walking both rings counter-clockwise together and always
-/// advancing along the ring whose next vertex has the smaller angle (the
-/// outer ring on ties). Faces are counter-clockwise seen from +z.
+/// advancing along the ring whose next vertex has the smaller angle; where
+/// both next vertices have the same angle the quad is split along its shorter
+/// diagonal. Faces are counter-clockwise seen from +z.
+///
+/// Because the ring counts are proportional to the radii, the inner and
+/// outer polygons miss the same area to leading order, (π³/54) h², so for
+/// radii where `6 r / h` is an integer the area error is O(h⁴), not O(h²).
 ///
 /// The mesh has Σ n_k vertices, Σ_{k < rings} (n_k + n_{k+1}) faces, Euler
 /// characteristic 0 and two boundary loops. A punctured disk is an annulus
@@ -141,7 +147,7 @@ fn annulus_with_shape(
     }
     let mut faces = Vec::new();
     for pair in ring_vertices.windows(2) {
-        zip_rings(&pair[0], &pair[1], shape, &mut faces);
+        zip_rings(&positions, &pair[0], &pair[1], shape, &mut faces);
     }
     TriMesh::try_new(positions, faces)
 }
@@ -182,8 +188,16 @@ fn push_ring(positions: &mut Vec<Vector3<f64>>, radius: f64, segments: usize, sh
 ///
 /// Both rings are walked counter-clockwise; each step advances along the ring
 /// whose next vertex has the smaller angle, comparing the angle fractions
-/// `(a + 1) / m` and `(b + 1) / n` exactly in integers.
-fn zip_rings(inner: &[usize], outer: &[usize], shape: RingShape, faces: &mut Vec<[usize; 3]>) {
+/// `(a + 1) / m` and `(b + 1) / n` exactly in integers. When both next
+/// vertices have the same angle, the quad they close is split along its
+/// shorter diagonal (this makes the hexagonal disk's sector corners valence 6).
+fn zip_rings(
+    positions: &[Vector3<f64>],
+    inner: &[usize],
+    outer: &[usize],
+    shape: RingShape,
+    faces: &mut Vec<[usize; 3]>,
+) {
     let (m, n) = match shape {
         RingShape::Full => (inner.len(), outer.len()),
         RingShape::Half => (inner.len() - 1, outer.len() - 1),
@@ -191,7 +205,21 @@ fn zip_rings(inner: &[usize], outer: &[usize], shape: RingShape, faces: &mut Vec
     let at = |ring: &[usize], index: usize| ring[index % ring.len()];
     let (mut a, mut b) = (0, 0);
     while a < m || b < n {
-        let advance_outer = a == m || (b < n && (b + 1) * m <= (a + 1) * n);
+        let advance_outer = if a == m {
+            true
+        } else if b == n {
+            false
+        } else {
+            match ((b + 1) * m).cmp(&((a + 1) * n)) {
+                Ordering::Less => true,
+                Ordering::Greater => false,
+                Ordering::Equal => {
+                    let to_outer = positions[at(outer, b + 1)] - positions[at(inner, a)];
+                    let to_inner = positions[at(inner, a + 1)] - positions[at(outer, b)];
+                    to_outer.norm_squared() < to_inner.norm_squared()
+                }
+            }
+        };
         if advance_outer {
             faces.push([at(inner, a), at(outer, b), at(outer, b + 1)]);
             b += 1;
