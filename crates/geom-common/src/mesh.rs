@@ -177,18 +177,17 @@ impl TriMesh {
                 .norm_squared()
                 .max((c - b).norm_squared())
                 .max((a - c).norm_squared());
-            // `!(x > t)` also catches NaN from non-finite corners.
-            if !(twice_area > DEGENERACY_TOLERANCE * longest) {
+            // A NaN from non-finite corners compares false, so it is caught too.
+            let clearly_positive = twice_area > DEGENERACY_TOLERANCE * longest;
+            if !clearly_positive {
                 problems.push(MeshProblem::DegenerateFace {
                     face,
                     area: 0.5 * twice_area,
                 });
             }
         }
-        if well_formed {
-            if let Err(topological) = MeshTopology::try_new(faces, n) {
-                problems.extend(topological);
-            }
+        if well_formed && let Err(topological) = MeshTopology::try_new(faces, n) {
+            problems.extend(topological);
         }
         let unreferenced_vertices = (0..n).filter(|&v| !referenced[v]).collect();
         MeshValidation {

@@ -134,7 +134,8 @@ pub fn sample_volume(mesh: &TriMesh, spacing: f64, seed: u64) -> Result<PointClo
         .into_par_iter()
         .filter(|p| inside.contains(p))
         .collect();
-    let volumes = vec![spacing.powi(3); points.len()];
+    // Explicit products: `powi` may round differently when constant-folded.
+    let volumes = vec![spacing * spacing * spacing; points.len()];
     let mut cloud = PointCloud::try_new(points).expect("finite grid points");
     cloud
         .set_attribute(VOLUME_ATTRIBUTE, volumes)

@@ -289,11 +289,11 @@ fn count_fans(
                 }
                 if let Some(next) = face_neighbours[face][local] {
                     // `around` is sorted, so a binary search finds the slot.
-                    if let Ok(slot) = around.binary_search(&next) {
-                        if !seen[slot] {
-                            seen[slot] = true;
-                            stack.push(next);
-                        }
+                    if let Ok(slot) = around.binary_search(&next)
+                        && !seen[slot]
+                    {
+                        seen[slot] = true;
+                        stack.push(next);
                     }
                 }
             }

@@ -44,8 +44,8 @@ impl DiagonalPattern {
     pub fn is_rising(self, i: usize, j: usize) -> bool {
         match self {
             DiagonalPattern::Fixed => true,
-            DiagonalPattern::Alternating => (i + j) % 2 == 1,
-            DiagonalPattern::UnionJack => (i + j) % 2 == 0,
+            DiagonalPattern::Alternating => !(i + j).is_multiple_of(2),
+            DiagonalPattern::UnionJack => (i + j).is_multiple_of(2),
         }
     }
 }

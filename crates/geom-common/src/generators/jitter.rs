@@ -95,8 +95,10 @@ pub fn jitter_interior(mesh: &TriMesh, amplitude: f64, seed: u64) -> Result<TriM
                 let [a, b, c] = mesh.faces()[f].map(|v| moved[v]);
                 let n = (b - a).cross(&(c - a));
                 let n0 = &rest_normals[f];
-                // n · n̂₀ ≥ α |n₀|, written without the square root.
-                !(n.dot(n0) >= MIN_AREA_FRACTION * n0.norm_squared())
+                // n · n̂₀ ≥ α |n₀|, written without the square root; a NaN
+                // comparison counts as failing.
+                let keeps_area = n.dot(n0) >= MIN_AREA_FRACTION * n0.norm_squared();
+                !keeps_area
             })
             .collect();
         if failing.is_empty() {

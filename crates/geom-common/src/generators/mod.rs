@@ -27,7 +27,7 @@ pub use cylinder::cylinder;
 pub use disk::{annulus, disk, half_annulus};
 pub use grid::{DiagonalPattern, grid};
 pub use icosphere::icosphere;
-pub use jitter::jitter_interior;
+pub use jitter::{MIN_AREA_FRACTION, jitter_interior};
 
 #[cfg(doc)]
 use crate::TriMesh;

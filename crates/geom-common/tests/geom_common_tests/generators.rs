@@ -227,7 +227,7 @@ fn disk_area_converges_quadratically() {
         assert!((mesh.area() - polygon).abs() < GEOMETRY_TOL * polygon);
         errors.push(PI * r * r - mesh.area());
     }
-    // Polygon deficit (2π³/27) r² n⁻² + O(n⁻⁴): at n = 32 the ratio is 4 within 0.25 %.
+    // Polygon deficit (π³/54) r² n⁻² + O(n⁻⁴): at n = 32 the ratio is 4 within 0.25 %.
     assert_second_order(&errors, 0.01);
 }
 
@@ -559,13 +559,13 @@ fn jitter_moves_only_interior_vertices_within_the_amplitude() {
         let jittered = jitter_interior(&mesh, amplitude, 7).unwrap();
         let boundary = boundary_vertices(&mesh);
         let bounds = shortest_edges(&mesh);
-        for v in 0..mesh.num_vertices() {
+        for (v, bound) in bounds.iter().enumerate() {
             let (p, q) = (mesh.positions()[v], jittered.positions()[v]);
             if boundary.contains(&v) {
                 assert_eq!(p, q, "boundary vertex {v} moved");
             } else {
                 assert_ne!(p, q, "interior vertex {v} did not move");
-                assert!((q - p).norm() <= amplitude * bounds[v] * (1.0 + GEOMETRY_TOL));
+                assert!((q - p).norm() <= amplitude * bound * (1.0 + GEOMETRY_TOL));
             }
             // Exactly flat: the tangent basis of a +z normal is {y, −x}.
             assert_eq!(q.z, 0.0);

@@ -39,7 +39,10 @@ fn index_out_of_range() {
         num_vertices: 4,
     };
     let faces = vec![[0, 1, 2], [0, 2, 4]];
-    assert_eq!(problems(&square_positions(), &faces), [expected.clone()]);
+    assert_eq!(
+        problems(&square_positions(), &faces),
+        std::slice::from_ref(&expected)
+    );
     assert_rejected(square_positions(), faces, &expected);
 }
 
@@ -47,7 +50,10 @@ fn index_out_of_range() {
 fn repeated_vertex() {
     for (tri, vertex) in [([0, 0, 1], 0), ([0, 1, 0], 0), ([2, 1, 1], 1)] {
         let expected = MeshProblem::RepeatedVertex { face: 0, vertex };
-        assert_eq!(problems(&square_positions(), &[tri]), [expected.clone()]);
+        assert_eq!(
+            problems(&square_positions(), &[tri]),
+            std::slice::from_ref(&expected)
+        );
         assert_rejected(square_positions(), vec![tri], &expected);
     }
 }
@@ -119,7 +125,10 @@ fn non_manifold_vertex_bow_tie() {
     ];
     let faces = vec![[0, 1, 2], [0, 3, 4]];
     let expected = MeshProblem::NonManifoldVertex { vertex: 0, fans: 2 };
-    assert_eq!(problems(&positions, &faces), [expected.clone()]);
+    assert_eq!(
+        problems(&positions, &faces),
+        std::slice::from_ref(&expected)
+    );
     assert_rejected(positions, faces, &expected);
 }
 
@@ -130,7 +139,10 @@ fn inconsistent_orientation() {
         edge: [0, 2],
         faces: [0, 1],
     };
-    assert_eq!(problems(&square_positions(), &faces), [expected.clone()]);
+    assert_eq!(
+        problems(&square_positions(), &faces),
+        std::slice::from_ref(&expected)
+    );
     assert_rejected(square_positions(), faces, &expected);
 }
 
