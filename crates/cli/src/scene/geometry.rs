@@ -118,12 +118,13 @@ pub enum PointSource {
         /// Path, relative to the scene file.
         path: PathBuf,
     },
-    /// Points sampled inside a closed mesh.
+    /// Points sampled inside a closed mesh, one per cell of a grid of the
+    /// given spacing (jittered within the cell).
     SampleVolume {
         /// The closed mesh, relative to the scene file.
         mesh: PathBuf,
-        /// Number of points.
-        count: usize,
+        /// Grid spacing, in the mesh's length unit.
+        spacing: f64,
         /// Random seed.
         #[serde(default)]
         seed: u64,
@@ -312,8 +313,8 @@ impl PointSource {
     pub fn check(&self, key: &str) -> Result<()> {
         match self {
             PointSource::File { .. } => Ok(()),
-            PointSource::SampleVolume { count, .. } => {
-                check::at_least(&format!("{key}.count"), *count, 1)
+            PointSource::SampleVolume { spacing, .. } => {
+                check::positive(&format!("{key}.spacing"), *spacing)
             }
         }
     }
@@ -322,9 +323,13 @@ impl PointSource {
     pub fn load(&self) -> Result<PointCloud> {
         match self {
             PointSource::File { path } => Ok(io::read_point_cloud_ply(path)?),
-            PointSource::SampleVolume { mesh, count, seed } => {
+            PointSource::SampleVolume {
+                mesh,
+                spacing,
+                seed,
+            } => {
                 let closed = io::read_mesh(mesh)?;
-                sampling::sample_volume(&closed, *count, *seed)
+                sampling::sample_volume(&closed, *spacing, *seed)
                     .with_context(|| format!("cannot sample the volume of {}", mesh.display()))
             }
         }

@@ -159,13 +159,13 @@ fn typed<T: DeserializeOwned>(table: toml::Table) -> Result<T> {
 }
 
 fn resolved_toml<T: serde::Serialize>(kind: &str, name: &str, scene: &T) -> Result<String> {
-    let mut table = toml::Table::try_from(scene).context("cannot serialise the resolved scene")?;
-    // `kind` and `name` lead the file, as users write them.
+    // `kind` and `name` lead the file, as users write them; the body's own
+    // top-level values come before its tables, so the two texts concatenate.
     let mut head = toml::Table::new();
     head.insert("kind".into(), kind.into());
     head.insert("name".into(), name.into());
-    head.append(&mut table);
-    Ok(toml::to_string(&head)?)
+    let body = toml::to_string(scene).context("cannot serialise the resolved scene")?;
+    Ok(format!("{}{body}", toml::to_string(&head)?))
 }
 
 /// Applies `key.path=value` to `table`. The value is parsed as a TOML value

@@ -30,8 +30,4 @@ impl TimeStepping {
         Ok(())
     }
 
-    /// Number of steps, rounding the duration up to a whole step.
-    pub fn steps(&self) -> usize {
-        (self.duration / self.dt - 1e-9).ceil() as usize
-    }
 }
