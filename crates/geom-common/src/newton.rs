@@ -1,1 +1,436 @@
 //! Newton minimisation with a backtracking line search.
+//!
+//! Each iteration assembles the gradient $g$ and the (reduced) Hessian $H$,
+//! factors $H$ (falling back to $H + \tau D$ when it is not positive definite,
+//! see [`SparseCholesky::factor_with_shift`]), solves $H\,\delta = -g$ and
+//! backtracks along $\delta$ from $\alpha_0 = \min(1, \theta\,t_{\max})$, with
+//! $t_{\max}$ the objective's largest feasible step and $\theta$
+//! [`NewtonOptions::max_step_fraction`], halving $\alpha$ until the Armijo
+//! condition
+//! $E(x + \alpha\delta) \le E(x) + c_1 \alpha\, g^\top\delta$ holds with a
+//! finite energy. Infeasible trial points (energy $+\infty$) and NaNs are
+//! thus rejected. Removed (pinned) DOFs of the objective's
+//! [`HessianPattern`] never move.
+//!
+//! The solver object [`Newton`] keeps the symbolic factorisation and all
+//! buffers, so repeated solves on one pattern (load stepping) reuse them.
+
+use crate::assembly::{Assembler, ElementEnergy, HessianPattern, PsdProjection};
+use crate::error::{Error, Result};
+use crate::linear_solver::{ShiftOptions, ShiftWeights, SparseCholesky};
+
+/// What Newton's method minimises: value, gradient and Hessian values on a
+/// fixed [`HessianPattern`].
+///
+/// Vectors `x`, `grad` and `dx` are full length
+/// ([`HessianPattern::num_dofs`]); Hessian values are the pattern's lower
+/// triangle of the reduced Hessian. Methods take `&mut self` so
+/// implementations can keep workspaces such as an [`Assembler`].
+pub trait Objective {
+    /// The Hessian pattern, including which DOFs are removed.
+    fn pattern(&self) -> &HessianPattern;
+
+    /// $E(x)$; `+∞` if `x` is infeasible.
+    fn value(&mut self, x: &[f64]) -> f64;
+
+    /// Writes $\nabla E(x)$ into `grad`.
+    fn gradient_into(&mut self, x: &[f64], grad: &mut [f64]);
+
+    /// Writes the Hessian values at `x` into `values`.
+    fn hessian_into(&mut self, x: &[f64], values: &mut [f64]);
+
+    /// Largest $t$ such that $x + s\,dx$ is feasible for all $0 \le s < t$;
+    /// `+∞` (the default) when there is no constraint.
+    fn max_step(&mut self, _x: &[f64], _dx: &[f64]) -> f64 {
+        f64::INFINITY
+    }
+}
+
+/// An [`ElementEnergy`] assembled on its pattern: the direct way to hand an
+/// energy to [`Newton`].
+#[derive(Debug, Clone)]
+pub struct EnergyObjective<E> {
+    /// The energy.
+    pub energy: E,
+    /// Projection applied to element Hessians at assembly.
+    pub projection: PsdProjection,
+    assembler: Assembler,
+}
+
+impl<E: ElementEnergy> EnergyObjective<E> {
+    /// Wraps `energy` with the pattern built from it.
+    ///
+    /// # Panics
+    /// If the pattern was built for a different number of elements.
+    #[track_caller]
+    pub fn new(energy: E, pattern: HessianPattern, projection: PsdProjection) -> Self {
+        assert_eq!(energy.num_elements(), pattern.num_elements());
+        Self {
+            energy,
+            projection,
+            assembler: Assembler::new(pattern),
+        }
+    }
+
+    /// The assembler (for evaluations outside Newton).
+    pub fn assembler(&mut self) -> &mut Assembler {
+        &mut self.assembler
+    }
+}
+
+impl<E: ElementEnergy> Objective for EnergyObjective<E> {
+    fn pattern(&self) -> &HessianPattern {
+        self.assembler.pattern()
+    }
+    fn value(&mut self, x: &[f64]) -> f64 {
+        self.assembler.value(&self.energy, x)
+    }
+    fn gradient_into(&mut self, x: &[f64], grad: &mut [f64]) {
+        self.assembler.gradient_into(&self.energy, x, grad)
+    }
+    fn hessian_into(&mut self, x: &[f64], values: &mut [f64]) {
+        self.assembler
+            .hessian_into(&self.energy, x, self.projection, values)
+    }
+    fn max_step(&mut self, x: &[f64], dx: &[f64]) -> f64 {
+        self.assembler.max_step(&self.energy, x, dx)
+    }
+}
+
+/// Backtracking line search settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LineSearchOptions {
+    /// Armijo constant $c_1 \in (0, 1)$.
+    pub armijo_c1: f64,
+    /// Halvings tried before the line search fails.
+    pub max_halvings: usize,
+    /// Energy increase tolerated as rounding noise, relative to $|E(x)|$:
+    /// near a minimum the predicted decrease falls below the rounding error
+    /// of $E$ and the exact Armijo test would reject every step.
+    pub relative_energy_noise: f64,
+}
+
+impl Default for LineSearchOptions {
+    /// $c_1 = 10^{-4}$, 40 halvings, noise $16\varepsilon_{\text{mach}}$.
+    fn default() -> Self {
+        Self {
+            armijo_c1: 1e-4,
+            max_halvings: 40,
+            relative_energy_noise: 16.0 * f64::EPSILON,
+        }
+    }
+}
+
+/// Newton settings. Convergence is declared when
+/// $\|g_{\text{free}}\|_2 \le \max(\text{abs}, \text{rel}\cdot\text{scale})$ or
+/// when an accepted step satisfies
+/// $\|\alpha\delta\|_\infty \le \text{step\_tolerance}\,(1 + \|x\|_\infty)$.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NewtonOptions {
+    /// Newton steps allowed.
+    pub max_iterations: usize,
+    /// Absolute gradient tolerance.
+    pub gradient_tolerance: f64,
+    /// Gradient tolerance relative to [`gradient_scale`](Self::gradient_scale).
+    pub relative_gradient_tolerance: f64,
+    /// Caller-given force scale for the relative test, e.g. the norm of the
+    /// external load; `0` disables the relative test.
+    pub gradient_scale: f64,
+    /// Step-size tolerance; `0` disables the step test.
+    pub step_tolerance: f64,
+    /// Fraction $\theta$ of the largest feasible step the line search may
+    /// start from.
+    pub max_step_fraction: f64,
+    /// Line search settings.
+    pub line_search: LineSearchOptions,
+    /// Shift fallback for indefinite Hessians.
+    pub shift: ShiftOptions,
+}
+
+impl Default for NewtonOptions {
+    /// 100 iterations, gradient tolerance $10^{-8}$ (absolute only), step
+    /// tolerance $10^{-14}$, $\theta = 0.9$.
+    fn default() -> Self {
+        Self {
+            max_iterations: 100,
+            gradient_tolerance: 1e-8,
+            relative_gradient_tolerance: 0.0,
+            gradient_scale: 0.0,
+            step_tolerance: 1e-14,
+            max_step_fraction: 0.9,
+            line_search: LineSearchOptions::default(),
+            shift: ShiftOptions::default(),
+        }
+    }
+}
+
+impl NewtonOptions {
+    /// The gradient-norm threshold $\max(\text{abs}, \text{rel}\cdot\text{scale})$.
+    pub fn gradient_threshold(&self) -> f64 {
+        self.gradient_tolerance
+            .max(self.relative_gradient_tolerance * self.gradient_scale)
+    }
+}
+
+/// Why Newton's method stopped successfully.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Convergence {
+    /// The gradient norm fell below the threshold.
+    Gradient,
+    /// The accepted step fell below the step tolerance.
+    StepSize,
+}
+
+/// One iterate of a Newton run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct IterationRecord {
+    /// Energy at the iterate.
+    pub energy: f64,
+    /// $\|g_{\text{free}}\|_2$ at the iterate.
+    pub gradient_norm: f64,
+    /// Accepted step length $\alpha$ from this iterate (`0` for the last).
+    pub step_length: f64,
+    /// Diagonal shift $\tau$ used for this iterate's Hessian (`0` if none).
+    pub shift: f64,
+}
+
+/// The outcome of a converged Newton run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NewtonReport {
+    /// Newton steps taken.
+    pub iterations: usize,
+    /// Final energy.
+    pub energy: f64,
+    /// Final $\|g_{\text{free}}\|_2$.
+    pub gradient_norm: f64,
+    /// Halvings done by the line search, summed over iterations.
+    pub line_search_steps: usize,
+    /// Iterations whose Hessian needed a diagonal shift.
+    pub shifts_used: usize,
+    /// Largest shift used.
+    pub max_shift: f64,
+    /// Numeric Cholesky factorisations, shifted ones included.
+    pub factorisations: usize,
+    /// Which criterion stopped the run.
+    pub converged: Convergence,
+    /// Every iterate, the final one included.
+    pub history: Vec<IterationRecord>,
+}
+
+/// A Newton minimiser for one [`HessianPattern`], holding the symbolic
+/// factorisation and all work vectors.
+#[derive(Debug)]
+pub struct Newton {
+    cholesky: SparseCholesky,
+    values: Vec<f64>,
+    grad: Vec<f64>,
+    grad_free: Vec<f64>,
+    dx_free: Vec<f64>,
+    dx: Vec<f64>,
+    trial: Vec<f64>,
+}
+
+impl Newton {
+    /// Prepares a minimiser for objectives on `pattern`.
+    ///
+    /// # Errors
+    /// [`Error::Symbolic`] if the symbolic factorisation fails.
+    pub fn new(pattern: &HessianPattern) -> Result<Self> {
+        let (n, m) = (pattern.num_dofs(), pattern.num_free());
+        Ok(Self {
+            cholesky: SparseCholesky::from_pattern(pattern)?,
+            values: pattern.new_values(),
+            grad: vec![0.0; n],
+            grad_free: vec![0.0; m],
+            dx_free: vec![0.0; m],
+            dx: vec![0.0; n],
+            trial: vec![0.0; n],
+        })
+    }
+
+    /// Minimises `objective` from `x`, which holds the final iterate on
+    /// return (also on error: the last accepted iterate).
+    ///
+    /// # Errors
+    /// - [`Error::NonFinite`] if the starting energy is not finite
+    ///   (`what = "energy"`), or the gradient, the Hessian values or the
+    ///   search direction contain NaN or ±∞ (`index` is the DOF, the values
+    ///   slot, or the reduced row).
+    /// - [`Error::LineSearchFailed`] if no step length in
+    ///   `max_halvings` halvings satisfies the Armijo condition.
+    /// - [`Error::ShiftFallbackFailed`] if no shifted Hessian could be
+    ///   factored.
+    /// - [`Error::NotConverged`] after `max_iterations` steps.
+    ///
+    /// # Panics
+    /// If `x` or the objective's pattern does not match this solver's.
+    #[track_caller]
+    pub fn minimize<O: Objective + ?Sized>(
+        &mut self,
+        objective: &mut O,
+        x: &mut [f64],
+        options: &NewtonOptions,
+    ) -> Result<NewtonReport> {
+        let pattern = objective.pattern();
+        assert_eq!(x.len(), self.grad.len(), "x has the wrong length");
+        assert_eq!(pattern.num_dofs(), self.grad.len(), "pattern mismatch");
+        assert_eq!(pattern.nnz(), self.values.len(), "pattern mismatch");
+        let threshold = options.gradient_threshold();
+        let ls = &options.line_search;
+
+        let mut energy = objective.value(x);
+        if !energy.is_finite() {
+            return Err(Error::NonFinite {
+                what: "energy",
+                index: 0,
+            });
+        }
+        let mut report = NewtonReport {
+            iterations: 0,
+            energy,
+            gradient_norm: f64::NAN,
+            line_search_steps: 0,
+            shifts_used: 0,
+            max_shift: 0.0,
+            factorisations: 0,
+            converged: Convergence::Gradient,
+            history: Vec::new(),
+        };
+        let mut step_converged = false;
+        for iteration in 0..=options.max_iterations {
+            objective.gradient_into(x, &mut self.grad);
+            let pattern = objective.pattern();
+            pattern.gather_free(&self.grad, &mut self.grad_free);
+            if let Some(i) = self.grad_free.iter().position(|g| !g.is_finite()) {
+                return Err(Error::NonFinite {
+                    what: "gradient",
+                    index: pattern.free_dofs()[i],
+                });
+            }
+            let gradient_norm = norm2(&self.grad_free);
+            report.iterations = iteration;
+            report.energy = energy;
+            report.gradient_norm = gradient_norm;
+            report.history.push(IterationRecord {
+                energy,
+                gradient_norm,
+                step_length: 0.0,
+                shift: 0.0,
+            });
+            tracing::debug!(iteration, energy, gradient_norm, "newton iterate");
+            if gradient_norm <= threshold || step_converged {
+                report.converged = if gradient_norm <= threshold {
+                    Convergence::Gradient
+                } else {
+                    Convergence::StepSize
+                };
+                return Ok(report);
+            }
+            if iteration == options.max_iterations {
+                break;
+            }
+
+            objective.hessian_into(x, &mut self.values);
+            if let Some(k) = self.values.iter().position(|v| !v.is_finite()) {
+                return Err(Error::NonFinite {
+                    what: "Hessian",
+                    index: k,
+                });
+            }
+            let outcome = self.cholesky.factor_with_shift(
+                &self.values,
+                ShiftWeights::AbsDiagonal,
+                &options.shift,
+            )?;
+            report.factorisations += outcome.factorisations;
+            if outcome.shift > 0.0 {
+                report.shifts_used += 1;
+                report.max_shift = report.max_shift.max(outcome.shift);
+            }
+            for (d, g) in self.dx_free.iter_mut().zip(&self.grad_free) {
+                *d = -g;
+            }
+            self.cholesky.solve_in_place(&mut self.dx_free);
+            if let Some(i) = self.dx_free.iter().position(|d| !d.is_finite()) {
+                return Err(Error::NonFinite {
+                    what: "search direction",
+                    index: i,
+                });
+            }
+            let slope = dot(&self.grad_free, &self.dx_free);
+            let fail = |steps| Error::LineSearchFailed {
+                iteration,
+                steps,
+                energy,
+                gradient_norm,
+            };
+            if slope.is_nan() || slope >= 0.0 {
+                return Err(fail(0));
+            }
+            self.dx.fill(0.0);
+            objective
+                .pattern()
+                .scatter_free(&self.dx_free, &mut self.dx);
+
+            let t_max = objective.max_step(x, &self.dx);
+            let mut alpha = 1.0f64.min(options.max_step_fraction * t_max);
+            if alpha.is_nan() || alpha <= 0.0 {
+                return Err(fail(0));
+            }
+            let noise = ls.relative_energy_noise * energy.abs();
+            let mut accepted = None;
+            for halvings in 0..=ls.max_halvings {
+                for ((t, &xi), &di) in self.trial.iter_mut().zip(x.iter()).zip(&self.dx) {
+                    *t = xi + alpha * di;
+                }
+                let e = objective.value(&self.trial);
+                if e.is_finite() && e <= energy + ls.armijo_c1 * alpha * slope + noise {
+                    accepted = Some((e, halvings));
+                    break;
+                }
+                alpha *= 0.5;
+            }
+            let Some((new_energy, halvings)) = accepted else {
+                return Err(fail(ls.max_halvings));
+            };
+            report.line_search_steps += halvings;
+            if let Some(last) = report.history.last_mut() {
+                last.step_length = alpha;
+                last.shift = outcome.shift;
+            }
+            x.copy_from_slice(&self.trial);
+            energy = new_energy;
+            let step = alpha * norm_inf(&self.dx);
+            step_converged = step <= options.step_tolerance * (1.0 + norm_inf(x));
+        }
+        Err(Error::NotConverged {
+            iterations: options.max_iterations,
+            gradient_norm: report.gradient_norm,
+            tolerance: threshold,
+        })
+    }
+}
+
+/// One-shot [`Newton::minimize`] (does the symbolic analysis each call).
+///
+/// # Errors
+/// As [`Newton::new`] and [`Newton::minimize`].
+pub fn minimize<O: Objective + ?Sized>(
+    objective: &mut O,
+    x: &mut [f64],
+    options: &NewtonOptions,
+) -> Result<NewtonReport> {
+    Newton::new(objective.pattern())?.minimize(objective, x, options)
+}
+
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+fn norm2(a: &[f64]) -> f64 {
+    dot(a, a).sqrt()
+}
+
+fn norm_inf(a: &[f64]) -> f64 {
+    a.iter().fold(0.0, |m, v| m.max(v.abs()))
+}
