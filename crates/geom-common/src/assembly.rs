@@ -158,6 +158,10 @@ impl<A: ElementEnergy, B: ElementEnergy> ElementEnergy for EnergySum<A, B> {
 /// Projection of each element Hessian onto (nearly) positive semi-definite
 /// matrices, applied at assembly through a symmetric eigen-decomposition
 /// $H_e = U \Lambda U^\top$ of the local block.
+///
+/// A block whose eigenvalues all reach the floor ($\varepsilon$ for
+/// `Clamp`, $0$ for `Abs`) up to rounding, $16\,\varepsilon_{\text{mach}}
+/// \max|\lambda|$, is left exactly as it was.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub enum PsdProjection {
     /// Use the exact element Hessians.
@@ -326,10 +330,10 @@ impl HessianPattern {
         let diagonal = col_ptr[..n].to_vec();
 
         let mut slots = vec![NO_SLOT; os];
-        for e in 0..num_elements {
+        for (e, &first_slot) in slot_offsets[..num_elements].iter().enumerate() {
             let dofs = energy.element_dofs(e);
             let ne = dofs.len();
-            let mut k = slot_offsets[e];
+            let mut k = first_slot;
             for b in 0..ne {
                 for a in b..ne {
                     let (ra, rb) = (reduced[dofs[a]], reduced[dofs[b]]);
@@ -876,17 +880,18 @@ fn project(h: &mut [f64], n: usize, projection: PsdProjection) {
         if result.is_err() {
             return;
         }
-        let mut changed = false;
+        // Blocks already at or above the floor up to rounding keep their
+        // exact entries (a PSD block with a zero eigenvalue computed as -1e-16
+        // must not be rebuilt from its eigenvectors).
+        let noise = 16.0 * f64::EPSILON * lambda.iter().fold(0.0f64, |m, l| m.max(l.abs()));
+        if lambda.iter().all(|&l| l >= floor - noise) {
+            return;
+        }
         for l in lambda.iter_mut() {
-            let projected = match projection {
+            *l = match projection {
                 PsdProjection::Clamp(_) => l.max(floor),
                 _ => l.abs(),
             };
-            changed |= projected != *l;
-            *l = projected;
-        }
-        if !changed {
-            return;
         }
         for j in 0..n {
             for i in j..n {

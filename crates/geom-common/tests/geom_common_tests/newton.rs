@@ -1,1 +1,288 @@
 //! Tests of the `newton` module.
+
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use geom_common::Error;
+use geom_common::assembly::{ElementEnergy, HessianPattern, PsdProjection};
+use geom_common::newton::{
+    Convergence, EnergyObjective, Newton, NewtonOptions, Objective, minimize,
+};
+use nalgebra::DMatrixViewMut;
+
+use super::assembly::{Profile, spring_system};
+
+/// $E(x) = -\ln(1 - x_0) - 2x_0 + (x_1^2 - 1)^2$, `+∞` for $x_0 \ge 1$:
+/// nonconvex in $x_1$ (double well), with an infeasible half-plane. Minima
+/// at $(1/2, \pm 1)$. Counts evaluations at infeasible points.
+struct Barrier {
+    declares_max_step: bool,
+    infeasible_evaluations: AtomicUsize,
+}
+
+impl Barrier {
+    fn new(declares_max_step: bool) -> Self {
+        Self {
+            declares_max_step,
+            infeasible_evaluations: AtomicUsize::new(0),
+        }
+    }
+}
+
+impl ElementEnergy for Barrier {
+    fn num_elements(&self) -> usize {
+        1
+    }
+    fn element_dofs(&self, _e: usize) -> &[usize] {
+        &[0, 1]
+    }
+    fn element_value(&self, _e: usize, x: &[f64]) -> f64 {
+        if x[0] >= 1.0 {
+            self.infeasible_evaluations.fetch_add(1, Ordering::Relaxed);
+            return f64::INFINITY;
+        }
+        -(1.0 - x[0]).ln() - 2.0 * x[0] + (x[1] * x[1] - 1.0).powi(2)
+    }
+    fn element_gradient_into(&self, _e: usize, x: &[f64], g: &mut [f64]) {
+        g[0] = 1.0 / (1.0 - x[0]) - 2.0;
+        g[1] = 4.0 * x[1] * (x[1] * x[1] - 1.0);
+    }
+    fn element_hessian_into(&self, _e: usize, x: &[f64], mut h: DMatrixViewMut<'_, f64>) {
+        h[(0, 0)] = (1.0 - x[0]).powi(-2);
+        h[(1, 1)] = 12.0 * x[1] * x[1] - 4.0;
+    }
+    fn element_max_step(&self, _e: usize, x: &[f64], dx: &[f64]) -> f64 {
+        if self.declares_max_step && dx[0] > 0.0 {
+            (1.0 - x[0]) / dx[0]
+        } else {
+            f64::INFINITY
+        }
+    }
+}
+
+/// $E = x_0^2$ with a deliberately wrong gradient $2x_0 + 1$ (and optionally
+/// a NaN in the gradient of $x_1$).
+struct Broken {
+    nan_gradient: bool,
+}
+
+impl ElementEnergy for Broken {
+    fn num_elements(&self) -> usize {
+        1
+    }
+    fn element_dofs(&self, _e: usize) -> &[usize] {
+        &[0, 1]
+    }
+    fn element_value(&self, _e: usize, x: &[f64]) -> f64 {
+        x[0] * x[0] + x[1] * x[1]
+    }
+    fn element_gradient_into(&self, _e: usize, x: &[f64], g: &mut [f64]) {
+        g[0] = 2.0 * x[0] + 1.0;
+        g[1] = if self.nan_gradient {
+            f64::NAN
+        } else {
+            2.0 * x[1]
+        };
+    }
+    fn element_hessian_into(&self, _e: usize, _x: &[f64], mut h: DMatrixViewMut<'_, f64>) {
+        h[(0, 0)] = 2.0;
+        h[(1, 1)] = 2.0;
+    }
+}
+
+fn objective<E: ElementEnergy>(energy: E, num_dofs: usize) -> EnergyObjective<E> {
+    let pattern = HessianPattern::new(&energy, num_dofs);
+    EnergyObjective::new(energy, pattern, PsdProjection::None)
+}
+
+#[test]
+fn converges_quadratically_on_strictly_convex_problem() {
+    // Quartic springs (convex, not quadratic) + anchors (strictly convex).
+    let (energy, x0) = spring_system(30, 80, Profile::Quartic, 0.5, 1);
+    let mut objective = objective(energy, x0.len());
+    // Start away from the anchors so that the springs matter.
+    let mut x: Vec<f64> = x0.iter().map(|v| 2.0 * v).collect();
+    let options = NewtonOptions {
+        gradient_tolerance: 1e-11,
+        ..Default::default()
+    };
+    let report = minimize(&mut objective, &mut x, &options).unwrap();
+    assert_eq!(report.converged, Convergence::Gradient);
+    assert!(report.gradient_norm <= 1e-11);
+    assert_eq!(report.shifts_used, 0, "convex problem needs no shift");
+    let g: Vec<f64> = report.history.iter().map(|r| r.gradient_norm).collect();
+    assert_eq!(g.len(), report.iterations + 1);
+    // Quadratic convergence: once in the basin (full steps, g_k ≤ 1e-2), the
+    // next norm is at most C·g_k² with C = 10, a generous bound on
+    // ‖H⁻¹‖·‖∇³E‖/2 for this O(1)-scaled problem.
+    let tail: Vec<(f64, f64)> = g
+        .windows(2)
+        .zip(&report.history)
+        .filter(|(w, r)| r.step_length == 1.0 && w[0] <= 1e-2)
+        .map(|(w, _)| (w[0], w[1]))
+        .collect();
+    assert!(tail.len() >= 2, "too few steps in the basin: {g:?}");
+    for &(gk, gk1) in &tail {
+        assert!(
+            gk1 <= 10.0 * gk * gk,
+            "not quadratic: {gk:e} -> {gk1:e} in {g:?}"
+        );
+    }
+}
+
+#[test]
+fn line_search_backs_off_from_infeasible_region_and_shifts_indefinite_hessian() {
+    let barrier = Barrier::new(false);
+    let mut objective = objective(barrier, 2);
+    let mut x = vec![-30.0, 0.2];
+    let report = minimize(&mut objective, &mut x, &NewtonOptions::default()).unwrap();
+    // x₁ starts on the concave top of the double well: a shift is needed.
+    assert!(report.shifts_used >= 1 && report.max_shift > 0.0);
+    // Even shifted (τ = 10 scales the x₀ curvature by 11), the first Newton
+    // step in x₀ is about +170 and lands in x₀ ≥ 1.
+    assert!(
+        objective
+            .energy
+            .infeasible_evaluations
+            .load(Ordering::Relaxed)
+            > 0
+    );
+    assert!(report.line_search_steps > 0);
+    assert!(
+        (x[0] - 0.5).abs() < 1e-9 && (x[1].abs() - 1.0).abs() < 1e-9,
+        "{x:?}"
+    );
+}
+
+#[test]
+fn max_step_keeps_trial_points_feasible() {
+    let mut objective = objective(Barrier::new(true), 2);
+    let mut x = vec![-30.0, 0.2];
+    let report = minimize(&mut objective, &mut x, &NewtonOptions::default()).unwrap();
+    assert_eq!(
+        objective
+            .energy
+            .infeasible_evaluations
+            .load(Ordering::Relaxed),
+        0
+    );
+    assert_eq!(report.converged, Convergence::Gradient);
+    assert!(
+        (x[0] - 0.5).abs() < 1e-9 && (x[1].abs() - 1.0).abs() < 1e-9,
+        "{x:?}"
+    );
+    // The first step was capped (at 0.9 of the distance to the wall).
+    assert!(report.history[0].step_length < 1.0);
+}
+
+#[test]
+fn pinned_dofs_stay_fixed_and_solver_is_reusable() {
+    let (energy, x0) = spring_system(20, 50, Profile::Hookean { rest: 0.4 }, 0.2, 2);
+    let removed = [0, 1, 2, 30, 31, 32];
+    let pattern = HessianPattern::with_removed_dofs(&energy, x0.len(), &removed);
+    let mut newton = Newton::new(&pattern).unwrap();
+    let mut objective = EnergyObjective::new(energy, pattern, PsdProjection::None);
+    // Two solves with one solver (load stepping): move the pinned points.
+    let mut x = x0.clone();
+    for shift in [0.3, 0.6] {
+        for &d in &removed {
+            x[d] = x0[d] + shift;
+        }
+        let pinned: Vec<f64> = removed.iter().map(|&d| x[d]).collect();
+        let report = newton
+            .minimize(&mut objective, &mut x, &NewtonOptions::default())
+            .unwrap();
+        assert!(report.gradient_norm <= 1e-8);
+        assert_eq!(removed.iter().map(|&d| x[d]).collect::<Vec<_>>(), pinned);
+        let mut g = vec![0.0; x.len()];
+        objective.gradient_into(&x, &mut g);
+        let free_norm = objective
+            .pattern()
+            .free_dofs()
+            .iter()
+            .map(|&d| g[d] * g[d])
+            .sum::<f64>()
+            .sqrt();
+        assert!(free_norm <= 1e-8);
+    }
+}
+
+#[test]
+fn iteration_cap_gives_not_converged() {
+    let (energy, x0) = spring_system(30, 80, Profile::Quartic, 0.5, 1);
+    let mut objective = objective(energy, x0.len());
+    let mut x: Vec<f64> = x0.iter().map(|v| 2.0 * v).collect();
+    let options = NewtonOptions {
+        max_iterations: 1,
+        ..Default::default()
+    };
+    match minimize(&mut objective, &mut x, &options) {
+        Err(Error::NotConverged {
+            iterations,
+            gradient_norm,
+            tolerance,
+        }) => {
+            assert_eq!(iterations, 1);
+            assert!(gradient_norm > tolerance);
+            assert_eq!(tolerance, options.gradient_threshold());
+        }
+        other => panic!("expected NotConverged, got {other:?}"),
+    }
+}
+
+#[test]
+fn relative_gradient_tolerance_uses_caller_scale() {
+    let options = NewtonOptions {
+        gradient_tolerance: 1e-10,
+        relative_gradient_tolerance: 1e-6,
+        gradient_scale: 1e3,
+        ..Default::default()
+    };
+    assert_eq!(options.gradient_threshold(), 1e-3);
+    let (energy, x0) = spring_system(30, 80, Profile::Quartic, 0.5, 1);
+    let mut objective = objective(energy, x0.len());
+    let mut x: Vec<f64> = x0.iter().map(|v| 2.0 * v).collect();
+    let report = minimize(&mut objective, &mut x, &options).unwrap();
+    assert!(report.gradient_norm <= 1e-3 && report.gradient_norm > 1e-10);
+}
+
+#[test]
+fn nan_gradient_is_a_named_error() {
+    let mut objective = objective(Broken { nan_gradient: true }, 2);
+    let mut x = vec![1.0, 1.0];
+    match minimize(&mut objective, &mut x, &NewtonOptions::default()) {
+        Err(Error::NonFinite { what, index }) => assert_eq!((what, index), ("gradient", 1)),
+        other => panic!("expected NonFinite, got {other:?}"),
+    }
+}
+
+#[test]
+fn infeasible_start_is_a_named_error() {
+    let mut objective = objective(Barrier::new(false), 2);
+    let mut x = vec![2.0, 0.0];
+    assert!(matches!(
+        minimize(&mut objective, &mut x, &NewtonOptions::default()),
+        Err(Error::NonFinite { what: "energy", .. })
+    ));
+}
+
+#[test]
+fn inconsistent_gradient_makes_line_search_fail() {
+    // The wrong gradient points uphill along x₀ from the minimum: no step
+    // length satisfies Armijo.
+    let mut objective = objective(
+        Broken {
+            nan_gradient: false,
+        },
+        2,
+    );
+    let mut x = vec![0.0, 0.0];
+    match minimize(&mut objective, &mut x, &NewtonOptions::default()) {
+        Err(Error::LineSearchFailed {
+            iteration, steps, ..
+        }) => {
+            assert_eq!((iteration, steps), (0, 40));
+        }
+        other => panic!("expected LineSearchFailed, got {other:?}"),
+    }
+    assert_eq!(x, vec![0.0, 0.0], "a failed line search leaves x in place");
+}
