@@ -15,15 +15,36 @@ fn good_scenes_of_every_kind_validate() {
     let out = validate("shell_grid.toml", &[]);
     out.expect_code(0);
     // An 8 × 4 grid: 9 · 5 vertices, 2 · 32 faces.
-    assert!(out.stdout.contains("valid shell scene `shell_grid` (mesh with 45 vertices and 64 faces)"), "{}", out.stdout);
+    assert!(
+        out.stdout
+            .contains("valid shell scene `shell_grid` (mesh with 45 vertices and 64 faces)"),
+        "{}",
+        out.stdout
+    );
 
     let out = validate("isometry_plane.toml", &[]);
     out.expect_code(0);
-    assert!(out.stdout.contains("valid isometry scene `isometry_plane` (mesh with 961 vertices and 1800 faces)"), "{}", out.stdout);
+    assert!(
+        out.stdout.contains(
+            "valid isometry scene `isometry_plane` (mesh with 961 vertices and 1800 faces)"
+        ),
+        "{}",
+        out.stdout
+    );
 
     let out = validate("veo_sphere.toml", &[]);
     out.expect_code(0);
-    assert!(out.stdout.contains("valid veo scene `veo_sphere` (400 points)"), "{}", out.stdout);
+    let points: f64 = out
+        .stdout
+        .split("valid veo scene `veo_sphere` (")
+        .nth(1)
+        .and_then(|rest| rest.split(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no point count in {}", out.stdout));
+    // One jittered sample per cell of spacing 0.2 kept inside the unit
+    // sphere's inscribed polyhedron: about (4π/3) / 0.2³ ≈ 524 points, with
+    // a binomial spread of about √524 ≈ 23; 4σ bounds.
+    assert!((430.0..=620.0).contains(&points), "{points} points");
 }
 
 /// Runs `validate` on a bad scene and returns its stderr after checking the
@@ -32,14 +53,21 @@ fn rejected(scene: &str, extra: &[&str]) -> String {
     let out = validate(scene, extra);
     out.expect_code(1);
     assert!(out.stderr.starts_with("error: "), "{}", out.stderr);
-    assert!(out.stderr.contains(scene), "the message names the file: {}", out.stderr);
+    assert!(
+        out.stderr.contains(scene),
+        "the message names the file: {}",
+        out.stderr
+    );
     out.stderr
 }
 
 #[test]
 fn malformed_toml_names_the_line() {
     let err = rejected("malformed.toml", &[]);
-    assert!(err.contains("invalid TOML") && err.contains("line 3"), "{err}");
+    assert!(
+        err.contains("invalid TOML") && err.contains("line 3"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -51,7 +79,10 @@ fn missing_mesh_file_is_named() {
 #[test]
 fn non_manifold_mesh_is_rejected_with_the_vertex() {
     let err = rejected("non_manifold.toml", &[]);
-    assert!(err.contains("arcsim_robe.obj") && err.contains("non-manifold"), "{err}");
+    assert!(
+        err.contains("arcsim_robe.obj") && err.contains("non-manifold"),
+        "{err}"
+    );
     assert!(err.contains("and 4 more problems"), "{err}");
 }
 
@@ -66,9 +97,15 @@ fn out_of_range_values_name_the_key_path() {
 #[test]
 fn unknown_keys_are_rejected_with_their_path() {
     let err = rejected("unknown_key.toml", &[]);
-    assert!(err.contains("key `material`") && err.contains("unknown field `young_modulus`"), "{err}");
+    assert!(
+        err.contains("key `material.young_modulus`: unknown field `young_modulus`"),
+        "{err}"
+    );
     let err = rejected("unknown_mesh_key.toml", &[]);
-    assert!(err.contains("key `mesh`") && err.contains("unknown field `spacing`"), "{err}");
+    assert!(
+        err.contains("key `mesh`") && err.contains("unknown field `spacing`"),
+        "{err}"
+    );
     let err = rejected("unknown_kind.toml", &[]);
     assert!(err.contains("unknown kind `membrane`"), "{err}");
 }
@@ -77,7 +114,11 @@ fn unknown_keys_are_rejected_with_their_path() {
 fn overrides_are_applied_and_checked() {
     let out = validate("shell_grid.toml", &["--set", "mesh.nx=10"]);
     out.expect_code(0);
-    assert!(out.stdout.contains("mesh with 55 vertices and 80 faces"), "{}", out.stdout);
+    assert!(
+        out.stdout.contains("mesh with 55 vertices and 80 faces"),
+        "{}",
+        out.stdout
+    );
 
     let err = rejected("shell_grid.toml", &["--set", "material.poisson=0.5"]);
     assert!(err.contains("`material.poisson` = 0.5"), "{err}");
@@ -105,27 +146,51 @@ fn run_writes_the_resolved_scene_and_a_report() {
     assert!(out.stderr.contains("not built yet"), "{}", out.stderr);
 
     let resolved = std::fs::read_to_string(out_dir.join("scene.toml")).expect("scene.toml");
-    assert!(resolved.starts_with("kind = \"shell\"\nname = \"shell_grid\""), "{resolved}");
-    assert!(resolved.contains("thickness = 0.002"), "override kept: {resolved}");
-    assert!(resolved.contains("diagonals = \"alternating\""), "{resolved}");
+    assert!(
+        resolved.starts_with("kind = \"shell\"\nname = \"shell_grid\""),
+        "{resolved}"
+    );
+    assert!(
+        resolved.contains("thickness = 0.002"),
+        "override kept: {resolved}"
+    );
+    assert!(
+        resolved.contains("diagonals = \"alternating\""),
+        "{resolved}"
+    );
 
-    let report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out_dir.join("report.json")).expect("report"))
-            .expect("report.json is JSON");
+    let report: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(out_dir.join("report.json")).expect("report"),
+    )
+    .expect("report.json is JSON");
     assert_eq!(report["status"], "failed");
     assert_eq!(report["kind"], "shell");
     assert_eq!(report["geometry"]["vertices"], 45);
     assert!(report["error"].as_str().unwrap().contains("not built yet"));
 
     // The resolved scene is itself a valid scene, runnable from anywhere.
-    let out = dreb_in(dir.path(), &["validate", out_dir.join("scene.toml").to_str().unwrap()]);
+    let out = dreb_in(
+        dir.path(),
+        &["validate", out_dir.join("scene.toml").to_str().unwrap()],
+    );
     out.expect_code(0);
 
     // The folder now exists: a second run refuses it unless --force.
-    let again = dreb(&["run", scene.to_str().unwrap(), "--out", out_dir.to_str().unwrap()]);
+    let again = dreb(&[
+        "run",
+        scene.to_str().unwrap(),
+        "--out",
+        out_dir.to_str().unwrap(),
+    ]);
     again.expect_code(1);
     assert!(again.stderr.contains("already exists"), "{}", again.stderr);
-    let forced = dreb(&["run", scene.to_str().unwrap(), "--out", out_dir.to_str().unwrap(), "--force"]);
+    let forced = dreb(&[
+        "run",
+        scene.to_str().unwrap(),
+        "--out",
+        out_dir.to_str().unwrap(),
+        "--force",
+    ]);
     forced.expect_code(1);
     assert!(forced.stderr.contains("not built yet"), "{}", forced.stderr);
 }
@@ -135,7 +200,13 @@ fn resolved_paths_are_absolute() {
     let dir = tempfile::tempdir().expect("temporary folder");
     let out_dir = dir.path().join("run");
     let scene = test_scene("isometry_plane.toml");
-    dreb(&["run", scene.to_str().unwrap(), "--out", out_dir.to_str().unwrap()]).expect_code(1);
+    dreb(&[
+        "run",
+        scene.to_str().unwrap(),
+        "--out",
+        out_dir.to_str().unwrap(),
+    ])
+    .expect_code(1);
     let resolved = std::fs::read_to_string(out_dir.join("scene.toml")).expect("scene.toml");
     let table: toml::Table = resolved.parse().expect("resolved scene is TOML");
     let path = table["mesh"]["path"].as_str().expect("mesh.path");

@@ -18,19 +18,110 @@ struct Expected {
 }
 
 const VALID: &[Expected] = &[
-    Expected { file: "libigl_bunny.off", vertices: 3485, faces: 6966, boundary_loops: 0, genus: 0, unreferenced: 0 },
-    Expected { file: "libigl_armadillo.obj", vertices: 43243, faces: 86482, boundary_loops: 0, genus: 0, unreferenced: 0 },
-    Expected { file: "pbd_bunny_10k.obj", vertices: 5002, faces: 10000, boundary_loops: 0, genus: 0, unreferenced: 0 },
-    Expected { file: "pbd_torus.obj", vertices: 400, faces: 800, boundary_loops: 0, genus: 1, unreferenced: 0 },
-    Expected { file: "pbd_sphere.obj", vertices: 382, faces: 760, boundary_loops: 0, genus: 0, unreferenced: 0 },
-    Expected { file: "pbd_plane_30x30.obj", vertices: 961, faces: 1800, boundary_loops: 1, genus: 0, unreferenced: 0 },
-    Expected { file: "pbd_plane_50x50.obj", vertices: 2601, faces: 5000, boundary_loops: 1, genus: 0, unreferenced: 0 },
-    Expected { file: "c3d_stanford-bunny.obj", vertices: 35947, faces: 69451, boundary_loops: 5, genus: 0, unreferenced: 1113 },
-    Expected { file: "c3d_spot.obj", vertices: 2930, faces: 5856, boundary_loops: 0, genus: 0, unreferenced: 0 },
-    Expected { file: "arcsim_square.obj", vertices: 88, faces: 150, boundary_loops: 1, genus: 0, unreferenced: 0 },
-    Expected { file: "arcsim_disk.obj", vertices: 103, faces: 144, boundary_loops: 1, genus: 0, unreferenced: 0 },
-    Expected { file: "arcsim_tshirt.obj", vertices: 330, faces: 604, boundary_loops: 4, genus: 0, unreferenced: 0 },
-    Expected { file: "arcsim_dress3.obj", vertices: 248, faces: 428, boundary_loops: 4, genus: 0, unreferenced: 0 },
+    Expected {
+        file: "libigl_bunny.off",
+        vertices: 3485,
+        faces: 6966,
+        boundary_loops: 0,
+        genus: 0,
+        unreferenced: 0,
+    },
+    Expected {
+        file: "libigl_armadillo.obj",
+        vertices: 43243,
+        faces: 86482,
+        boundary_loops: 0,
+        genus: 0,
+        unreferenced: 0,
+    },
+    Expected {
+        file: "pbd_bunny_10k.obj",
+        vertices: 5002,
+        faces: 10000,
+        boundary_loops: 0,
+        genus: 0,
+        unreferenced: 0,
+    },
+    Expected {
+        file: "pbd_torus.obj",
+        vertices: 400,
+        faces: 800,
+        boundary_loops: 0,
+        genus: 1,
+        unreferenced: 0,
+    },
+    Expected {
+        file: "pbd_sphere.obj",
+        vertices: 382,
+        faces: 760,
+        boundary_loops: 0,
+        genus: 0,
+        unreferenced: 0,
+    },
+    Expected {
+        file: "pbd_plane_30x30.obj",
+        vertices: 961,
+        faces: 1800,
+        boundary_loops: 1,
+        genus: 0,
+        unreferenced: 0,
+    },
+    Expected {
+        file: "pbd_plane_50x50.obj",
+        vertices: 2601,
+        faces: 5000,
+        boundary_loops: 1,
+        genus: 0,
+        unreferenced: 0,
+    },
+    Expected {
+        file: "c3d_stanford-bunny.obj",
+        vertices: 35947,
+        faces: 69451,
+        boundary_loops: 5,
+        genus: 0,
+        unreferenced: 1113,
+    },
+    Expected {
+        file: "c3d_spot.obj",
+        vertices: 2930,
+        faces: 5856,
+        boundary_loops: 0,
+        genus: 0,
+        unreferenced: 0,
+    },
+    Expected {
+        file: "arcsim_square.obj",
+        vertices: 88,
+        faces: 150,
+        boundary_loops: 1,
+        genus: 0,
+        unreferenced: 0,
+    },
+    Expected {
+        file: "arcsim_disk.obj",
+        vertices: 103,
+        faces: 144,
+        boundary_loops: 1,
+        genus: 0,
+        unreferenced: 0,
+    },
+    Expected {
+        file: "arcsim_tshirt.obj",
+        vertices: 330,
+        faces: 604,
+        boundary_loops: 4,
+        genus: 0,
+        unreferenced: 0,
+    },
+    Expected {
+        file: "arcsim_dress3.obj",
+        vertices: 248,
+        faces: 428,
+        boundary_loops: 4,
+        genus: 0,
+        unreferenced: 0,
+    },
 ];
 
 #[test]
@@ -60,7 +151,12 @@ fn valid_meshes_report_their_published_counts() {
 
 #[test]
 fn single_component_meshes_are_one_piece() {
-    for file in ["libigl_bunny.off", "pbd_torus.obj", "arcsim_tshirt.obj", "pbd_sphere.obj"] {
+    for file in [
+        "libigl_bunny.off",
+        "pbd_torus.obj",
+        "arcsim_tshirt.obj",
+        "pbd_sphere.obj",
+    ] {
         let (_, info) = mesh_info_json(&mesh(file));
         assert_eq!(info["topology"]["components"], 1, "{file}");
     }
@@ -72,7 +168,9 @@ fn closed_meshes_enclose_positive_volume() {
     // sphere has radius 1, so its inscribed polyhedron's volume is just
     // below 4π/3.
     let (_, info) = mesh_info_json(&mesh("pbd_sphere.obj"));
-    let volume = info["topology"]["volume"].as_f64().expect("closed mesh has a volume");
+    let volume = info["topology"]["volume"]
+        .as_f64()
+        .expect("closed mesh has a volume");
     let ball = 4.0 * std::f64::consts::PI / 3.0;
     assert!(volume < ball && volume > 0.95 * ball, "volume {volume}");
 }
@@ -99,16 +197,27 @@ fn robe_is_reported_non_manifold_with_exit_code_1() {
         .iter()
         .map(|p| p.as_str().expect("string"))
         .collect();
-    let non_manifold = problems.iter().filter(|p| p.contains("non-manifold")).count();
+    let non_manifold = problems
+        .iter()
+        .filter(|p| p.contains("non-manifold"))
+        .count();
     assert_eq!(non_manifold, 5, "{problems:#?}");
-    assert!(problems.iter().all(|p| p.starts_with("vertex ")), "{problems:#?}");
+    assert!(
+        problems.iter().all(|p| p.starts_with("vertex ")),
+        "{problems:#?}"
+    );
 }
 
 #[test]
 fn text_report_names_problems_and_exits_1() {
     let out = dreb(&["mesh", "info", mesh("arcsim_robe.obj").to_str().unwrap()]);
     out.expect_code(1);
-    assert!(out.stdout.contains("valid:                 no (5 problems)"), "{}", out.stdout);
+    assert!(
+        out.stdout
+            .contains("valid:                 no (5 problems)"),
+        "{}",
+        out.stdout
+    );
     assert!(out.stdout.contains("is non-manifold"), "{}", out.stdout);
 }
 
@@ -116,8 +225,17 @@ fn text_report_names_problems_and_exits_1() {
 fn text_report_of_a_valid_mesh() {
     let out = dreb(&["mesh", "info", mesh("pbd_torus.obj").to_str().unwrap()]);
     out.expect_code(0);
-    for line in ["vertices:              400", "edges:                 1200", "genus:                 1", "valid:                 yes"] {
-        assert!(out.stdout.contains(line), "missing `{line}` in\n{}", out.stdout);
+    for line in [
+        "vertices:              400",
+        "edges:                 1200",
+        "genus:                 1",
+        "valid:                 yes",
+    ] {
+        assert!(
+            out.stdout.contains(line),
+            "missing `{line}` in\n{}",
+            out.stdout
+        );
     }
 }
 

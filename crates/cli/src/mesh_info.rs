@@ -45,7 +45,11 @@ pub fn mesh_info(path: &Path, json: bool) -> Result<ExitCode> {
         unreferenced_vertices: validation.unreferenced_vertices.len(),
         texture_coordinates: raw.tex_coords.as_ref().map(|t| t.uvs.len()),
         valid: validation.is_valid() && !raw.faces.is_empty(),
-        problems: validation.problems.iter().map(ToString::to_string).collect(),
+        problems: validation
+            .problems
+            .iter()
+            .map(ToString::to_string)
+            .collect(),
         topology: None,
     };
     if raw.faces.is_empty() {
@@ -131,7 +135,10 @@ fn print_text(info: &MeshInfo) {
     if info.valid {
         println!("valid:                 yes");
     } else {
-        println!("valid:                 no ({} problems)", info.problems.len());
+        println!(
+            "valid:                 no ({} problems)",
+            info.problems.len()
+        );
         for p in info.problems.iter().take(MAX_PRINTED_PROBLEMS) {
             println!("  problem: {p}");
         }

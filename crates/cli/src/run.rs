@@ -57,7 +57,11 @@ pub fn run(path: &Path, out: Option<&Path>, force: bool, overrides: &[String]) -
         scene_file: path.display().to_string(),
         started_utc: humantime::format_rfc3339_seconds(started).to_string(),
         wall_time_seconds: clock.elapsed().as_secs_f64(),
-        status: if outcome.is_ok() { "completed" } else { "failed" },
+        status: if outcome.is_ok() {
+            "completed"
+        } else {
+            "failed"
+        },
         error: outcome.as_ref().err().map(|e| format!("{e:#}")),
         geometry,
     };

@@ -46,10 +46,7 @@ pub fn ordered_positive(lo_key: &str, lo: f64, hi_key: &str, hi: f64) -> Result<
 
 /// Whether `name` can serve as a single folder name.
 pub fn is_file_name(name: &str) -> bool {
-    !name.is_empty()
-        && name != "."
-        && name != ".."
-        && !name.contains(['/', '\\', '\0'])
+    !name.is_empty() && name != "." && name != ".." && !name.contains(['/', '\\', '\0'])
 }
 
 #[cfg(test)]
@@ -58,7 +55,9 @@ mod tests {
 
     #[test]
     fn messages_name_the_key_and_the_rule() {
-        let e = positive("material.thickness", -1.0).unwrap_err().to_string();
+        let e = positive("material.thickness", -1.0)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("material.thickness") && e.contains("> 0"), "{e}");
         assert!(positive("x", f64::NAN).is_err());
         assert!(positive("x", f64::INFINITY).is_err());

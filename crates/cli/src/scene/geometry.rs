@@ -135,7 +135,7 @@ pub enum PointSource {
 #[derive(Debug, Clone)]
 pub enum Geometry {
     /// A validated triangle mesh.
-    Mesh(TriMesh),
+    Mesh(Box<TriMesh>),
     /// A point cloud.
     Points(PointCloud),
 }
@@ -247,7 +247,10 @@ impl MeshSource {
                     Diagonals::Alternating => DiagonalPattern::Alternating,
                     Diagonals::UnionJack => DiagonalPattern::UnionJack,
                 };
-                (generators::grid(*width, *height, *nx, *ny, pattern)?, jitter)
+                (
+                    generators::grid(*width, *height, *nx, *ny, pattern)?,
+                    jitter,
+                )
             }
             MeshSource::Disk {
                 radius,

@@ -69,11 +69,15 @@ impl IsometryScene {
         check::positive("material.density", self.material.density)?;
         self.time.check()?;
         check::in_open_closed("projection.tolerance", self.projection.tolerance, 0.0, 1.0)?;
-        check::at_least("projection.max_iterations", self.projection.max_iterations, 1)
+        check::at_least(
+            "projection.max_iterations",
+            self.projection.max_iterations,
+            1,
+        )
     }
 
     /// Loads the sheet.
     pub fn load_geometry(&self) -> Result<Geometry> {
-        Ok(Geometry::Mesh(self.mesh.load()?))
+        Ok(Geometry::Mesh(Box::new(self.mesh.load()?)))
     }
 }

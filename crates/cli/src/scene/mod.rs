@@ -79,7 +79,8 @@ pub fn load(path: &Path, overrides: &[String]) -> Result<LoadedScene> {
         .parse()
         .map_err(|e: toml::de::Error| anyhow!("{}: invalid TOML: {}", path.display(), e))?;
     for item in overrides {
-        apply_override(&mut table, item).with_context(|| format!("in `--set {item}`"))?;
+        apply_override(&mut table, item)
+            .with_context(|| format!("{}: in `--set {item}`", path.display()))?;
     }
     let base = path
         .parent()
@@ -150,10 +151,12 @@ pub fn load(path: &Path, overrides: &[String]) -> Result<LoadedScene> {
 fn typed<T: DeserializeOwned>(table: toml::Table) -> Result<T> {
     serde_path_to_error::deserialize(toml::Value::Table(table)).map_err(|e| {
         let path = e.path().to_string();
+        // The value deserialiser may append "\nin `key`"; keep one line.
+        let message = e.into_inner().to_string().trim().replace('\n', " ");
         if path == "." {
-            anyhow!("{}", e.into_inner())
+            anyhow!("{message}")
         } else {
-            anyhow!("key `{path}`: {}", e.into_inner())
+            anyhow!("key `{path}`: {message}")
         }
     })
 }

@@ -53,6 +53,6 @@ impl ShellScene {
 
     /// Loads the rest mesh.
     pub fn load_geometry(&self) -> Result<Geometry> {
-        Ok(Geometry::Mesh(self.mesh.load()?))
+        Ok(Geometry::Mesh(Box::new(self.mesh.load()?)))
     }
 }

@@ -29,5 +29,4 @@ impl TimeStepping {
         }
         Ok(())
     }
-
 }
