@@ -1,11 +1,42 @@
 //! Discrete Koiter thin shells whose rest shape changes with moisture or heat.
 //!
-//! This crate will hold the solver of chapter 2 of Chen (2022), *Discrete
-//! Representation of Elastic Bodies for Physical Simulation*: per-face first and
-//! second fundamental forms on a triangle mesh, the mid-edge shape operator, the
-//! St.Venant–Kirchhoff norm, rest forms (ā, b̄) driven by growth and differential
-//! swelling, through-thickness diffusion, Kelvin–Voigt damping and implicit Euler
-//! solved by Newton with sparse Cholesky.
+//! The solver of chapter 2 of \[Chen2022\]: a triangle mesh carries per-face
+//! first and second fundamental forms (a, b) and rest forms (ā, b̄); the elastic
+//! energy is the discrete Koiter energy (thesis eq. 2.2 and its discrete form in
+//! §2.3), with the second form from mid-edge normals.
 //!
-//! Nothing is implemented yet; meshes, assembly and the Newton minimiser it will
-//! use live in [`geom_common`].
+//! - [`material`]: the St.Venant–Kirchhoff norm ‖M‖²_SV and its derivatives.
+//! - [`fundamental_forms`]: the first form a of a face and the mid-edge second
+//!   form b, with their derivatives.
+//! - [`midedge`]: the per-edge "heights" cₑ from which b is built, with
+//!   gradients and Hessians, for area-weighted and unit-average mid-edge
+//!   normals.
+//! - [`rest_state`]: per-face ā, b̄, thickness and material.
+//! - [`koiter_energy`]: [`KoiterShell`], the elastic energy as an
+//!   [`geom_common::assembly::ElementEnergy`].
+//!
+//! ## Conventions
+//! Faces are counter-clockwise; the face normal is (v₁ − v₀) × (v₂ − v₀) and
+//! mid-edge normals follow it. With this orientation b = −drᵀdn̂, so a sphere
+//! of radius R with outward normals has ā⁻¹b → −I/R, and a cylinder has
+//! eigenvalues {−1/R, 0}.
+//!
+//! ## References
+//! - \[Chen2022\] H. Chen, *Discrete Representation of Elastic Bodies for
+//!   Physical Simulation*, PhD dissertation, 2022 ("thesis").
+//! - \[Grinspun2006\] E. Grinspun, Y. Gingold, J. Reisman, D. Zorin, *Computing
+//!   discrete shape operators on general meshes*, Eurographics 2006.
+#![warn(missing_docs, rustdoc::broken_intra_doc_links)]
+
+pub mod error;
+pub mod fundamental_forms;
+pub mod koiter_energy;
+pub mod material;
+pub mod midedge;
+pub mod rest_state;
+
+pub use error::{Result, ShellError};
+pub use koiter_energy::KoiterShell;
+pub use material::StVK;
+pub use midedge::MidEdgeNormals;
+pub use rest_state::ShellRestState;

@@ -1,0 +1,55 @@
+//! The error type of `shell-koiter`.
+
+/// Result with [`ShellError`].
+pub type Result<T, E = ShellError> = std::result::Result<T, E>;
+
+/// Errors of the shell solver; each names the face, vertex or step involved.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum ShellError {
+    /// A rest first fundamental form is not symmetric positive definite.
+    #[error(
+        "rest first fundamental form ā of face {face} is not symmetric positive definite: {a_bar:?}"
+    )]
+    RestMetricNotSpd {
+        /// Face index.
+        face: usize,
+        /// The offending ā, row-major.
+        a_bar: [f64; 4],
+    },
+    /// A rest second fundamental form is not symmetric or not finite.
+    #[error(
+        "rest second fundamental form b̄ of face {face} is not a finite symmetric matrix: {b_bar:?}"
+    )]
+    RestCurvatureInvalid {
+        /// Face index.
+        face: usize,
+        /// The offending b̄, row-major.
+        b_bar: [f64; 4],
+    },
+    /// A per-face or per-vertex field has the wrong length.
+    #[error("field `{name}` has {len} values, expected {expected}")]
+    FieldLength {
+        /// Field name.
+        name: String,
+        /// Its length.
+        len: usize,
+        /// Expected length.
+        expected: usize,
+    },
+    /// A field value is NaN, infinite or out of range.
+    #[error("field `{name}` at index {index} is invalid ({value}): {reason}")]
+    InvalidValue {
+        /// Field name.
+        name: String,
+        /// Face or vertex index.
+        index: usize,
+        /// The value.
+        value: f64,
+        /// What is required.
+        reason: &'static str,
+    },
+    /// An error from the shared geometry and numerics crate.
+    #[error(transparent)]
+    Geom(#[from] geom_common::Error),
+}
