@@ -157,10 +157,10 @@ impl KoiterShell {
         ];
         let dw: [f64; 3] =
             std::array::from_fn(|k| stress.component_mul(&matrix(&FIRST_FORM_BASIS[k])).sum());
-        for k in 0..3 {
-            for s in 0..3 {
+        for (grad_k, dw_k) in grad_phi.iter().zip(dw) {
+            for (s, g_ks) in grad_k.iter().enumerate() {
                 let mut g = grad.fixed_rows_mut::<3>(3 * s);
-                g += grad_phi[k][s] * (t.stretch_scale * dw[k]);
+                g += g_ks * (t.stretch_scale * dw_k);
             }
         }
         if let Some(h) = hess.as_deref_mut() {

@@ -152,15 +152,15 @@ fn skew(u: &Vector3<f64>) -> Matrix3<f64> {
 /// Adds the Hessian of the bilinear form duᵀ K dw to `h`, where
 /// u = Σ α_s x_s and w = Σ β_t x_t are combinations of the four vertices.
 fn add_bilinear(h: &mut SMatrix<f64, 12, 12>, alpha: [f64; 4], beta: [f64; 4], k: &Matrix3<f64>) {
-    for s in 0..4 {
-        if alpha[s] == 0.0 {
+    for (s, &al) in alpha.iter().enumerate() {
+        if al == 0.0 {
             continue;
         }
-        for t in 0..4 {
-            if beta[t] == 0.0 {
+        for (t, &be) in beta.iter().enumerate() {
+            if be == 0.0 {
                 continue;
             }
-            let block = k * (alpha[s] * beta[t]);
+            let block = k * (al * be);
             let mut hst = h.fixed_view_mut::<3, 3>(3 * s, 3 * t);
             hst += block;
             let mut hts = h.fixed_view_mut::<3, 3>(3 * t, 3 * s);

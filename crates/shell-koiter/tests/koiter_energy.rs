@@ -1,0 +1,302 @@
+//! The Koiter energy: derivatives against finite differences, zero at rest,
+//! invariance under rigid motions and relabelling, and the mid-edge second
+//! form on cylinders and spheres.
+
+use geom_common::TriMesh;
+use geom_common::assembly::{Assembler, ElementEnergy, HessianPattern};
+use geom_common::generators::{self, DiagonalPattern};
+use geom_common::testing::{
+    check_element_gradient, check_element_hessian, check_energy_gradient, check_energy_hessian,
+};
+use nalgebra::{Matrix2, Rotation3, Vector3};
+use rand::seq::SliceRandom;
+use rand::{Rng, SeedableRng};
+use rand_pcg::Pcg64;
+use shell_koiter::fundamental_forms::{first_fundamental_form, second_fundamental_form};
+use shell_koiter::{KoiterShell, MidEdgeNormals, ShellRestState, StVK};
+
+const NORMALS: [MidEdgeNormals; 2] = [MidEdgeNormals::AreaWeighted, MidEdgeNormals::UnitAverage];
+
+/// A small jittered grid: interior and boundary faces, irregular triangles.
+fn sheet() -> TriMesh {
+    let grid = generators::grid(1.0, 0.8, 4, 3, DiagonalPattern::Alternating).unwrap();
+    generators::jitter_interior(&grid, 0.3, 5).unwrap()
+}
+
+/// A rest state with non-Euclidean ā (random SPD perturbation of a⁰) and a
+/// non-zero b̄, thickness 0.1 so stretching and bending are of similar size.
+fn perturbed_rest(mesh: &TriMesh, seed: u64) -> ShellRestState {
+    let mut rng = Pcg64::seed_from_u64(seed);
+    let (a0, _) = shell_koiter::rest_state::rest_forms_of(mesh, MidEdgeNormals::AreaWeighted);
+    let a_bar: Vec<Matrix2<f64>> = a0
+        .iter()
+        .map(|a| {
+            let s = 1.0 + rng.random_range(-0.2..0.2);
+            let shear = rng.random_range(-0.05..0.05) * a.trace();
+            a * s + Matrix2::new(0.0, shear, shear, 0.0)
+        })
+        .collect();
+    let b_bar: Vec<Matrix2<f64>> = (0..mesh.num_faces())
+        .map(|_| {
+            let off = rng.random_range(-0.3..0.3);
+            Matrix2::new(
+                rng.random_range(-0.5..0.5),
+                off,
+                off,
+                rng.random_range(-0.5..0.5),
+            )
+        })
+        .collect();
+    let n = mesh.num_faces();
+    let material = StVK::new(1.0, 0.3);
+    ShellRestState::try_new(a_bar, b_bar, vec![0.1; n], vec![material; n]).unwrap()
+}
+
+/// The sheet's positions bent and randomly perturbed out of plane.
+fn deformed(mesh: &TriMesh, seed: u64) -> Vec<f64> {
+    let mut rng = Pcg64::seed_from_u64(seed);
+    mesh.positions()
+        .iter()
+        .flat_map(|p| {
+            let z = 0.3 * (2.0 * p.x).sin() + rng.random_range(-0.05..0.05);
+            [
+                p.x + rng.random_range(-0.05..0.05),
+                p.y + rng.random_range(-0.05..0.05),
+                z,
+            ]
+        })
+        .collect()
+}
+
+fn gather(energy: &KoiterShell, e: usize, x: &[f64]) -> Vec<f64> {
+    energy.element_dofs(e).iter().map(|&d| x[d]).collect()
+}
+
+// Central differences of a smooth energy of unit-sized coordinates reach
+// ~1e-9 relative error at the best step; 1e-6 leaves room for the
+// conditioning of the bending term without hiding a wrong derivative (a
+// missing term gives errors of order one).
+const FD_TOLERANCE: f64 = 1e-6;
+
+#[test]
+fn element_derivatives_match_finite_differences() {
+    let mesh = sheet();
+    let x = deformed(&mesh, 1);
+    for normals in NORMALS {
+        let energy = KoiterShell::new(&mesh, perturbed_rest(&mesh, 2), normals);
+        let mut boundary_faces = 0;
+        for e in 0..energy.num_elements() {
+            let x_e = gather(&energy, e, &x);
+            if x_e.len() < 18 {
+                boundary_faces += 1;
+            }
+            let g = check_element_gradient(&energy, e, &x_e, 10 + e as u64);
+            g.assert_ok(FD_TOLERANCE);
+            assert!(g.second_order_observed(), "face {e}: {g:?}");
+            let h = check_element_hessian(&energy, e, &x_e, 20 + e as u64);
+            h.assert_ok(FD_TOLERANCE);
+            assert!(h.second_order_observed(), "face {e}: {h:?}");
+        }
+        assert!(boundary_faces > 0, "the sheet has boundary faces to check");
+    }
+}
+
+#[test]
+fn assembled_derivatives_match_finite_differences() {
+    let mesh = sheet();
+    let x = deformed(&mesh, 3);
+    for normals in NORMALS {
+        let energy = KoiterShell::new(&mesh, perturbed_rest(&mesh, 4), normals);
+        let pattern = HessianPattern::new(&energy, x.len());
+        check_energy_gradient(&energy, &pattern, &x, 7).assert_ok(FD_TOLERANCE);
+        check_energy_hessian(&energy, &pattern, &x, 8).assert_ok(FD_TOLERANCE);
+    }
+}
+
+/// A curved, irregular closed surface and an open one with boundary.
+fn curved_meshes() -> Vec<TriMesh> {
+    let sphere = generators::icosphere(1.0, 2).unwrap();
+    let cylinder = generators::cylinder(0.5, 1.0, 12, 5).unwrap();
+    vec![
+        generators::jitter_interior(&sphere, 0.3, 1).unwrap(),
+        cylinder,
+    ]
+}
+
+#[test]
+fn energy_and_gradient_vanish_at_rest() {
+    for mesh in curved_meshes() {
+        for normals in NORMALS {
+            let rest =
+                ShellRestState::from_rest_mesh(&mesh, normals, 0.05, StVK::new(1.0, 0.3)).unwrap();
+            let energy = KoiterShell::new(&mesh, rest, normals);
+            let x = mesh.flat_positions();
+            let mut assembler = Assembler::new(HessianPattern::new(&energy, x.len()));
+            assert!(assembler.value(&energy, &x).abs() < 1e-24);
+            let mut g = vec![0.0; x.len()];
+            assembler.gradient_into(&energy, &x, &mut g);
+            // Gradient entries scale like E h ≈ 0.05 per unit strain; at rest
+            // only round-off remains.
+            let gmax = g.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            assert!(gmax < 1e-13, "{normals:?}: gradient {gmax:e} at rest");
+        }
+    }
+}
+
+fn total_energy(mesh: &TriMesh, rest: ShellRestState, normals: MidEdgeNormals, x: &[f64]) -> f64 {
+    let energy = KoiterShell::new(mesh, rest, normals);
+    Assembler::new(HessianPattern::new(&energy, x.len())).value(&energy, x)
+}
+
+#[test]
+fn energy_is_invariant_under_rigid_motions() {
+    let mesh = sheet();
+    let x = deformed(&mesh, 5);
+    let rotation = Rotation3::from_euler_angles(0.3, -1.1, 2.0);
+    let shift = Vector3::new(0.7, -2.0, 5.0);
+    let moved: Vec<f64> = x
+        .chunks_exact(3)
+        .flat_map(|c| {
+            let p = rotation * Vector3::new(c[0], c[1], c[2]) + shift;
+            [p.x, p.y, p.z]
+        })
+        .collect();
+    for normals in NORMALS {
+        let e0 = total_energy(&mesh, perturbed_rest(&mesh, 6), normals, &x);
+        let e1 = total_energy(&mesh, perturbed_rest(&mesh, 6), normals, &moved);
+        assert!(e0 > 1e-3, "a deformed sheet stores energy");
+        assert!((e0 - e1).abs() < 1e-12 * e0, "{e0} vs {e1}");
+    }
+}
+
+#[test]
+fn energy_is_invariant_under_relabelling() {
+    // Rest forms from a curved rest mesh (so b̄ ≠ 0 and is relabelled
+    // consistently), energy at a deformed state; relabelling vertices and
+    // rotating each face's corners must not change it.
+    let rest_mesh =
+        generators::jitter_interior(&generators::icosphere(1.0, 1).unwrap(), 0.3, 2).unwrap();
+    let n = rest_mesh.num_vertices();
+    let mut rng = Pcg64::seed_from_u64(9);
+    let x: Vec<f64> = rest_mesh
+        .positions()
+        .iter()
+        .flat_map(|p| {
+            let q = p * 1.1 + Vector3::new(rng.random_range(-0.05..0.05), 0.3 * p.x * p.y, 0.0);
+            [q.x, q.y, q.z]
+        })
+        .collect();
+    // A seeded vertex permutation v ↦ perm[v]; faces rotated by f mod 3.
+    let mut perm: Vec<usize> = (0..n).collect();
+    perm.shuffle(&mut rng);
+    let faces: Vec<[usize; 3]> = rest_mesh
+        .faces()
+        .iter()
+        .enumerate()
+        .map(|(f, t)| {
+            let t = t.map(|v| perm[v]);
+            match f % 3 {
+                0 => t,
+                1 => [t[1], t[2], t[0]],
+                _ => [t[2], t[0], t[1]],
+            }
+        })
+        .collect();
+    let mut positions = vec![Vector3::zeros(); n];
+    let mut y = vec![0.0; 3 * n];
+    for v in 0..n {
+        positions[perm[v]] = rest_mesh.positions()[v];
+        y[3 * perm[v]..3 * perm[v] + 3].copy_from_slice(&x[3 * v..3 * v + 3]);
+    }
+    let relabelled = TriMesh::try_new(positions, faces).unwrap();
+    for normals in NORMALS {
+        let material = StVK::new(2.0, 0.25);
+        let r0 = ShellRestState::from_rest_mesh(&rest_mesh, normals, 0.1, material).unwrap();
+        let r1 = ShellRestState::from_rest_mesh(&relabelled, normals, 0.1, material).unwrap();
+        let e0 = total_energy(&rest_mesh, r0, normals, &x);
+        let e1 = total_energy(&relabelled, r1, normals, &y);
+        assert!(e0 > 1e-3);
+        assert!((e0 - e1).abs() < 1e-11 * e0, "{normals:?}: {e0} vs {e1}");
+    }
+}
+
+/// Eigenvalues (smaller, larger) of a⁻¹b for every face whose stencil is
+/// complete.
+fn shape_operator_eigenvalues(mesh: &TriMesh, normals: MidEdgeNormals) -> Vec<(f64, f64)> {
+    let x = mesh.positions();
+    let opposite = mesh.topology().opposite_vertices();
+    mesh.faces()
+        .iter()
+        .zip(opposite)
+        .filter(|(_, opp)| opp.iter().all(Option::is_some))
+        .map(|(face, opp)| {
+            let v = face.map(|i| x[i]);
+            let q = opp.map(|o| o.map(|i| x[i]));
+            let a = first_fundamental_form(&v);
+            let b = second_fundamental_form(&v, &q, normals);
+            // a⁻¹b is similar to the symmetric a^{-1/2} b a^{-1/2}, so its
+            // eigenvalues are real: take them from the characteristic
+            // polynomial.
+            let s = a.try_inverse().unwrap() * b;
+            let (tr, det) = (s.trace(), s.determinant());
+            let disc = (0.25 * tr * tr - det).max(0.0).sqrt();
+            (0.5 * tr - disc, 0.5 * tr + disc)
+        })
+        .collect()
+}
+
+#[test]
+fn second_form_of_a_cylinder_has_eigenvalues_minus_one_over_r_and_zero() {
+    // On a fixed-diagonal cylinder every face is congruent and its stencil
+    // symmetric, and the mid-edge operator is exact face by face: the
+    // eigenvalues are −1/R and 0 to round-off at any resolution. With the
+    // thesis' printed factor ½ instead of 2 they would be −1/(4R).
+    let r = 0.5;
+    for (around, along) in [(12, 5), (64, 32)] {
+        let mesh = generators::cylinder(r, 1.0, around, along).unwrap();
+        for normals in NORMALS {
+            for (curved, flat) in shape_operator_eigenvalues(&mesh, normals) {
+                assert!((curved + 1.0 / r).abs() < 1e-10, "{normals:?}: {curved}");
+                assert!(flat.abs() < 1e-10, "{normals:?}: {flat}");
+            }
+        }
+    }
+}
+
+#[test]
+fn second_form_of_a_sphere_has_eigenvalue_minus_one_over_r_twice() {
+    // Outward normals: b = −drᵀdn̂ = −a/R. On icospheres the face-averaged
+    // eigenvalue error halves with each subdivision (first order: measured
+    // 9.0 %, 5.2 %, 2.9 % for area-weighted normals at levels 3–5), while
+    // the faces around the twelve valence-5 vertices keep an O(1) error of
+    // about 24 %: the averaged mid-edge operator is not consistent there.
+    // The mean curvature converges faster (0.1 % at level 5).
+    let r = 2.0;
+    for normals in NORMALS {
+        let mut mean_errors = Vec::new();
+        for subdivisions in [3, 4, 5] {
+            let mesh = generators::icosphere(r, subdivisions).unwrap();
+            let eig = shape_operator_eigenvalues(&mesh, normals);
+            let n = eig.len() as f64;
+            let err: f64 = eig
+                .iter()
+                .map(|(s, l)| ((s + 1.0 / r).abs()).max((l + 1.0 / r).abs()) * r)
+                .sum::<f64>()
+                / n;
+            let mean_curvature = -eig.iter().map(|(s, l)| 0.5 * (s + l)).sum::<f64>() / n;
+            mean_errors.push(err);
+            if subdivisions == 5 {
+                assert!(
+                    (mean_curvature * r - 1.0).abs() < 2e-3,
+                    "{normals:?}: H R = {}",
+                    mean_curvature * r
+                );
+            }
+        }
+        assert!(mean_errors[2] < 0.03, "{normals:?}: {mean_errors:?}");
+        assert!(
+            mean_errors[1] < 0.65 * mean_errors[0] && mean_errors[2] < 0.65 * mean_errors[1],
+            "{normals:?}: {mean_errors:?}"
+        );
+    }
+}
