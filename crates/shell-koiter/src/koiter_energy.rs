@@ -259,6 +259,40 @@ impl KoiterShell {
         }
     }
 
+    /// Adds the gradient of face `f` at local DOFs `x_e` to `grad` (compact
+    /// layout).
+    pub fn add_element_gradient(&self, f: usize, x_e: &[f64], grad: &mut [f64]) {
+        let mut full = SVector::<f64, 18>::zeros();
+        self.element_derivatives(f, x_e, &mut full, None);
+        for slot in 0..6 {
+            if let Some(c) = self.compact_slot(f, slot) {
+                for d in 0..3 {
+                    grad[3 * c + d] += full[3 * slot + d];
+                }
+            }
+        }
+    }
+
+    /// Adds the Hessian of face `f` at local DOFs `x_e` to `hess` (compact
+    /// layout).
+    pub fn add_element_hessian(&self, f: usize, x_e: &[f64], hess: &mut DMatrixViewMut<'_, f64>) {
+        let mut grad = SVector::<f64, 18>::zeros();
+        let mut full = SMatrix::<f64, 18, 18>::zeros();
+        self.element_derivatives(f, x_e, &mut grad, Some(&mut full));
+        for s in 0..6 {
+            let Some(cs) = self.compact_slot(f, s) else {
+                continue;
+            };
+            for r in 0..6 {
+                let Some(cr) = self.compact_slot(f, r) else {
+                    continue;
+                };
+                let mut block = hess.fixed_view_mut::<3, 3>(3 * cs, 3 * cr);
+                block += full.fixed_view::<3, 3>(3 * s, 3 * r);
+            }
+        }
+    }
+
     /// Maps a full-stencil slot (0–5) to its position in the compact local
     /// layout of face `f`, or `None` for an absent opposite vertex.
     fn compact_slot(&self, f: usize, slot: usize) -> Option<usize> {
@@ -294,30 +328,12 @@ impl ElementEnergy for KoiterShell {
     }
 
     fn element_gradient_into(&self, e: usize, x_e: &[f64], grad: &mut [f64]) {
-        let mut full = SVector::<f64, 18>::zeros();
-        self.element_derivatives(e, x_e, &mut full, None);
-        for slot in 0..6 {
-            if let Some(c) = self.compact_slot(e, slot) {
-                grad[3 * c..3 * c + 3].copy_from_slice(full.fixed_rows::<3>(3 * slot).as_slice());
-            }
-        }
+        grad.fill(0.0);
+        self.add_element_gradient(e, x_e, grad);
     }
 
     fn element_hessian_into(&self, e: usize, x_e: &[f64], mut hess: DMatrixViewMut<'_, f64>) {
-        let mut grad = SVector::<f64, 18>::zeros();
-        let mut full = SMatrix::<f64, 18, 18>::zeros();
-        self.element_derivatives(e, x_e, &mut grad, Some(&mut full));
-        for s in 0..6 {
-            let Some(cs) = self.compact_slot(e, s) else {
-                continue;
-            };
-            for r in 0..6 {
-                let Some(cr) = self.compact_slot(e, r) else {
-                    continue;
-                };
-                hess.fixed_view_mut::<3, 3>(3 * cs, 3 * cr)
-                    .copy_from(&full.fixed_view::<3, 3>(3 * s, 3 * r));
-            }
-        }
+        hess.fill(0.0);
+        self.add_element_hessian(e, x_e, &mut hess);
     }
 }

@@ -12,6 +12,8 @@
 //!   gradients and Hessians, for area-weighted and unit-average mid-edge
 //!   normals.
 //! - [`rest_state`]: per-face ā, b̄, thickness and material.
+//! - [`dynamics`]: lumped masses, implicit Euler with Kelvin–Voigt damping,
+//!   static equilibrium, pinned vertices.
 //! - [`koiter_energy`]: [`KoiterShell`], the elastic energy as an
 //!   [`geom_common::assembly::ElementEnergy`].
 //!
@@ -28,6 +30,7 @@
 //!   discrete shape operators on general meshes*, Eurographics 2006.
 #![warn(missing_docs, rustdoc::broken_intra_doc_links)]
 
+pub mod dynamics;
 pub mod error;
 pub mod fundamental_forms;
 pub mod koiter_energy;

@@ -1,0 +1,431 @@
+//! Shell dynamics: implicit Euler with Kelvin–Voigt damping, and static
+//! equilibrium (thesis §2.3 "Time Integration", "Viscous Damping", §2.5).
+//!
+//! Implicit Euler (thesis eq. 2.3), Λ(v̇ⁿ⁺¹ − v̇ⁿ)/Δt = F(vⁿ⁺¹, vⁿ),
+//! vⁿ⁺¹ = vⁿ + Δt v̇ⁿ⁺¹, is the stationarity condition of the incremental
+//! potential
+//!
+//! Φ(x) = ½ Δt⁻² ‖x − x̃‖²_Λ + E_elastic(x) + E_damp(x, xⁿ) − Σᵢ λᵢ g·xᵢ,
+//! x̃ = xⁿ + Δt v̇ⁿ,
+//!
+//! which Newton minimises from the explicit step x̃ (the thesis' initial
+//! guess) with a line search, the shared sparse Cholesky and its diagonal
+//! shift fallback. The damping potential
+//! E_damp = (η/E) Δt Σ_f (√det ā/2)(W_s + W_b) measures the rates
+//! (a − aⁿ)/Δt and (b − bⁿ)/Δt in the metric of the previous step, so it is
+//! a Koiter energy whose "rest" forms are (aⁿ, bⁿ), scaled per face by
+//! (η/(E Δt)) √(det ā / det aⁿ); it is built that way.
+
+use geom_common::TriMesh;
+use geom_common::assembly::{Assembler, ElementEnergy, HessianPattern, PsdProjection};
+use geom_common::newton::{Newton, NewtonOptions, NewtonReport, Objective};
+use nalgebra::{DMatrixViewMut, Matrix2, Vector3};
+
+use crate::error::{Result, ShellError};
+use crate::koiter_energy::KoiterShell;
+use crate::material::StVK;
+use crate::rest_state::{ShellRestState, rest_forms_of};
+
+/// Lumped vertex masses λᵢ = Σ_{f∋i} ρ h_f √det ā_f / 6 (thesis §2.3,
+/// "Mass Matrix").
+pub fn lumped_masses(mesh: &TriMesh, rest: &ShellRestState, density: f64) -> Vec<f64> {
+    let mut mass = vec![0.0; mesh.num_vertices()];
+    for (f, face) in mesh.faces().iter().enumerate() {
+        let m = density * rest.thickness(f) * rest.rest_area(f) / 3.0;
+        for &v in face {
+            mass[v] += m;
+        }
+    }
+    mass
+}
+
+/// Settings of a shell simulation.
+#[derive(Debug, Clone)]
+pub struct ShellOptions {
+    /// Density ρ (kg/m³).
+    pub density: f64,
+    /// Gravitational acceleration (m/s²).
+    pub gravity: Vector3<f64>,
+    /// Kelvin–Voigt relaxation time η/E (seconds); 0 disables damping.
+    pub damping_time: f64,
+    /// Newton settings for each step or static solve.
+    pub newton: NewtonOptions,
+    /// Per-element projection of the Hessian to positive semi-definite
+    /// (off by default: exact Hessian with the diagonal-shift fallback).
+    pub projection: PsdProjection,
+}
+
+impl Default for ShellOptions {
+    /// Density 1000, no gravity, no damping, default Newton, exact Hessian.
+    fn default() -> Self {
+        Self {
+            density: 1000.0,
+            gravity: Vector3::zeros(),
+            damping_time: 0.0,
+            newton: NewtonOptions::default(),
+            projection: PsdProjection::None,
+        }
+    }
+}
+
+/// What one time step or static solve did.
+#[derive(Debug, Clone)]
+pub struct StepReport {
+    /// The Newton report.
+    pub newton: NewtonReport,
+    /// Stretching energy at the end of the step.
+    pub stretching: f64,
+    /// Bending energy at the end of the step.
+    pub bending: f64,
+    /// Kinetic energy at the end of the step.
+    pub kinetic: f64,
+}
+
+/// A shell in motion: positions, velocities, rest state, pins.
+pub struct ShellSimulation {
+    mesh: TriMesh,
+    elastic: KoiterShell,
+    inertia: Inertia,
+    positions: Vec<f64>,
+    velocities: Vec<f64>,
+    assembler: Assembler,
+    newton: Newton,
+    options: ShellOptions,
+    time: f64,
+}
+
+impl ShellSimulation {
+    /// A shell at rest in `initial` positions (flat `[x₀, y₀, z₀, …]`), with
+    /// the vertices in `pinned` held where they start.
+    pub fn try_new(
+        mesh: TriMesh,
+        elastic: KoiterShell,
+        initial: Vec<f64>,
+        pinned: &[usize],
+        options: ShellOptions,
+    ) -> Result<Self> {
+        let n = mesh.num_vertices();
+        if initial.len() != 3 * n {
+            return Err(ShellError::FieldLength {
+                name: "initial positions".into(),
+                len: initial.len(),
+                expected: 3 * n,
+            });
+        }
+        if let Some(&v) = pinned.iter().find(|&&v| v >= n) {
+            return Err(ShellError::InvalidValue {
+                name: "pinned".into(),
+                index: v,
+                value: v as f64,
+                reason: "no such vertex",
+            });
+        }
+        if let Some(i) = initial.iter().position(|c| !c.is_finite()) {
+            return Err(ShellError::InvalidValue {
+                name: "initial positions".into(),
+                index: i / 3,
+                value: initial[i],
+                reason: "must be finite",
+            });
+        }
+        let mass = lumped_masses(&mesh, elastic.rest_state(), options.density);
+        let inertia = Inertia {
+            dofs: (0..3 * n).collect(),
+            mass,
+            target: initial.clone(),
+            inv_dt2: 0.0,
+            gravity: options.gravity,
+        };
+        let removed: Vec<usize> = pinned
+            .iter()
+            .flat_map(|&v| [3 * v, 3 * v + 1, 3 * v + 2])
+            .collect();
+        let step = StepEnergy {
+            elastic: &elastic,
+            damping: None,
+            inertia: &inertia,
+        };
+        let pattern = HessianPattern::with_removed_dofs(&step, 3 * n, &removed);
+        let newton = Newton::new(&pattern)?;
+        Ok(Self {
+            mesh,
+            elastic,
+            inertia,
+            velocities: vec![0.0; initial.len()],
+            positions: initial,
+            assembler: Assembler::new(pattern),
+            newton,
+            options,
+            time: 0.0,
+        })
+    }
+
+    /// Current positions, flat.
+    pub fn positions(&self) -> &[f64] {
+        &self.positions
+    }
+
+    /// Current velocities, flat.
+    pub fn velocities(&self) -> &[f64] {
+        &self.velocities
+    }
+
+    /// Simulated time.
+    pub fn time(&self) -> f64 {
+        self.time
+    }
+
+    /// The mesh (rest connectivity).
+    pub fn mesh(&self) -> &TriMesh {
+        &self.mesh
+    }
+
+    /// The elastic energy.
+    pub fn elastic(&self) -> &KoiterShell {
+        &self.elastic
+    }
+
+    /// The lumped masses.
+    pub fn masses(&self) -> &[f64] {
+        &self.inertia.mass
+    }
+
+    /// Replaces the rest state (growth, swelling); `update_masses` recomputes
+    /// the lumped masses from the new ā (growth and moisture change the
+    /// mass, heat-shrinking plastic does not).
+    pub fn set_rest_state(&mut self, rest: ShellRestState, update_masses: bool) {
+        if update_masses {
+            self.inertia.mass = lumped_masses(&self.mesh, &rest, self.options.density);
+        }
+        self.elastic.set_rest_state(rest);
+    }
+
+    /// One implicit Euler step of length `dt`.
+    pub fn step(&mut self, dt: f64) -> Result<StepReport> {
+        let damping = self.damping_energy(dt)?;
+        let start = self.positions.clone();
+        for (i, t) in self.inertia.target.iter_mut().enumerate() {
+            *t = start[i] + dt * self.velocities[i];
+        }
+        self.inertia.inv_dt2 = 1.0 / (dt * dt);
+        // Pinned DOFs are removed from the system; they keep their value.
+        let mut x = start.clone();
+        for (i, xi) in x.iter_mut().enumerate() {
+            if self.assembler.pattern().reduced_index(i).is_some() {
+                *xi = self.inertia.target[i];
+            }
+        }
+        let report = self.minimize(&mut x, damping.as_ref())?;
+        for i in 0..x.len() {
+            self.velocities[i] = (x[i] - start[i]) / dt;
+        }
+        self.positions = x;
+        self.time += dt;
+        Ok(self.report(report))
+    }
+
+    /// Static equilibrium of elastic energy and gravity (no inertia, no
+    /// damping), from the current positions; velocities are zeroed.
+    pub fn solve_static(&mut self) -> Result<StepReport> {
+        self.inertia.inv_dt2 = 0.0;
+        let mut x = self.positions.clone();
+        let report = self.minimize(&mut x, None)?;
+        self.positions = x;
+        self.velocities.iter_mut().for_each(|v| *v = 0.0);
+        Ok(self.report(report))
+    }
+
+    fn report(&self, newton: NewtonReport) -> StepReport {
+        let (mut stretching, mut bending) = (0.0, 0.0);
+        for f in 0..self.elastic.num_elements() {
+            let x_e: Vec<f64> = self
+                .elastic
+                .element_dofs(f)
+                .iter()
+                .map(|&d| self.positions[d])
+                .collect();
+            let (s, b) = self.elastic.element_parts(f, &x_e);
+            stretching += s;
+            bending += b;
+        }
+        let kinetic = 0.5
+            * self
+                .velocities
+                .chunks_exact(3)
+                .zip(&self.inertia.mass)
+                .map(|(v, m)| m * (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]))
+                .sum::<f64>();
+        StepReport {
+            newton,
+            stretching,
+            bending,
+            kinetic,
+        }
+    }
+
+    fn minimize(&mut self, x: &mut [f64], damping: Option<&KoiterShell>) -> Result<NewtonReport> {
+        let energy = StepEnergy {
+            elastic: &self.elastic,
+            damping,
+            inertia: &self.inertia,
+        };
+        let mut objective = StepObjective {
+            energy,
+            assembler: &mut self.assembler,
+            projection: self.options.projection,
+        };
+        Ok(self
+            .newton
+            .minimize(&mut objective, x, &self.options.newton)?)
+    }
+
+    /// The damping energy for a step of length `dt` from the current state.
+    fn damping_energy(&self, dt: f64) -> Result<Option<KoiterShell>> {
+        let tau = self.options.damping_time;
+        if tau <= 0.0 {
+            return Ok(None);
+        }
+        let mut current = self.mesh.clone();
+        let positions: Vec<Vector3<f64>> = self
+            .positions
+            .chunks_exact(3)
+            .map(|c| Vector3::new(c[0], c[1], c[2]))
+            .collect();
+        current.set_positions(positions)?;
+        let (a_prev, b_prev): (Vec<Matrix2<f64>>, Vec<Matrix2<f64>>) =
+            rest_forms_of(&current, self.elastic.normals());
+        let rest = self.elastic.rest_state();
+        let material: Vec<StVK> = (0..rest.num_faces())
+            .map(|f| {
+                let scale =
+                    tau / dt * (rest.a_bar(f).determinant() / a_prev[f].determinant()).sqrt();
+                let m = rest.material(f);
+                StVK {
+                    alpha: m.alpha * scale,
+                    beta: m.beta * scale,
+                }
+            })
+            .collect();
+        let thickness = (0..rest.num_faces()).map(|f| rest.thickness(f)).collect();
+        let state = ShellRestState::try_new(a_prev, b_prev, thickness, material)?;
+        Ok(Some(KoiterShell::new(
+            &self.mesh,
+            state,
+            self.elastic.normals(),
+        )))
+    }
+}
+
+/// Per-vertex inertia and gravity: λᵢ/(2Δt²) ‖xᵢ − x̃ᵢ‖² − λᵢ g·xᵢ.
+struct Inertia {
+    dofs: Vec<usize>,
+    mass: Vec<f64>,
+    target: Vec<f64>,
+    inv_dt2: f64,
+    gravity: Vector3<f64>,
+}
+
+impl Inertia {
+    fn value(&self, v: usize, x: &[f64]) -> f64 {
+        let m = self.mass[v];
+        (0..3)
+            .map(|d| {
+                let r = x[d] - self.target[3 * v + d];
+                0.5 * m * self.inv_dt2 * r * r - m * self.gravity[d] * x[d]
+            })
+            .sum()
+    }
+}
+
+/// The incremental potential as one element energy: faces first (elastic
+/// plus damping), then one element per vertex (inertia and gravity).
+struct StepEnergy<'a> {
+    elastic: &'a KoiterShell,
+    damping: Option<&'a KoiterShell>,
+    inertia: &'a Inertia,
+}
+
+impl ElementEnergy for StepEnergy<'_> {
+    fn num_elements(&self) -> usize {
+        self.elastic.num_elements() + self.inertia.mass.len()
+    }
+
+    fn element_dofs(&self, e: usize) -> &[usize] {
+        let faces = self.elastic.num_elements();
+        if e < faces {
+            self.elastic.element_dofs(e)
+        } else {
+            let v = e - faces;
+            &self.inertia.dofs[3 * v..3 * v + 3]
+        }
+    }
+
+    fn element_value(&self, e: usize, x_e: &[f64]) -> f64 {
+        let faces = self.elastic.num_elements();
+        if e < faces {
+            self.elastic.element_value(e, x_e)
+                + self.damping.map_or(0.0, |d| d.element_value(e, x_e))
+        } else {
+            self.inertia.value(e - faces, x_e)
+        }
+    }
+
+    fn element_gradient_into(&self, e: usize, x_e: &[f64], grad: &mut [f64]) {
+        let faces = self.elastic.num_elements();
+        if e < faces {
+            self.elastic.element_gradient_into(e, x_e, grad);
+            if let Some(d) = self.damping {
+                d.add_element_gradient(e, x_e, grad);
+            }
+        } else {
+            let v = e - faces;
+            let m = self.inertia.mass[v];
+            for d in 0..3 {
+                grad[d] = m * self.inertia.inv_dt2 * (x_e[d] - self.inertia.target[3 * v + d])
+                    - m * self.inertia.gravity[d];
+            }
+        }
+    }
+
+    fn element_hessian_into(&self, e: usize, x_e: &[f64], mut hess: DMatrixViewMut<'_, f64>) {
+        let faces = self.elastic.num_elements();
+        hess.fill(0.0);
+        if e < faces {
+            self.elastic.add_element_hessian(e, x_e, &mut hess);
+            if let Some(d) = self.damping {
+                d.add_element_hessian(e, x_e, &mut hess);
+            }
+        } else {
+            let m = self.inertia.mass[e - faces];
+            for d in 0..3 {
+                hess[(d, d)] = m * self.inertia.inv_dt2;
+            }
+        }
+    }
+}
+
+/// The incremental potential on the simulation's persistent assembler.
+struct StepObjective<'a> {
+    energy: StepEnergy<'a>,
+    assembler: &'a mut Assembler,
+    projection: PsdProjection,
+}
+
+impl Objective for StepObjective<'_> {
+    fn pattern(&self) -> &HessianPattern {
+        self.assembler.pattern()
+    }
+
+    fn value(&mut self, x: &[f64]) -> f64 {
+        self.assembler.value(&self.energy, x)
+    }
+
+    fn gradient_into(&mut self, x: &[f64], grad: &mut [f64]) {
+        self.assembler.gradient_into(&self.energy, x, grad);
+    }
+
+    fn hessian_into(&mut self, x: &[f64], values: &mut [f64]) {
+        self.assembler
+            .hessian_into(&self.energy, x, self.projection, values);
+    }
+}

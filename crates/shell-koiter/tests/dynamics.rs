@@ -1,0 +1,222 @@
+//! Static equilibria and dynamics of the shell on the didactic cases of
+//! thesis §2.7.1: uniform growth and a prescribed cylinder.
+
+use geom_common::TriMesh;
+use geom_common::generators::{self, DiagonalPattern};
+use nalgebra::{Matrix2, Vector3};
+use shell_koiter::dynamics::{ShellOptions, ShellSimulation, lumped_masses};
+use shell_koiter::rest_state::rest_forms_of;
+use shell_koiter::{KoiterShell, MidEdgeNormals, ShellRestState, StVK};
+
+const NORMALS: MidEdgeNormals = MidEdgeNormals::AreaWeighted;
+
+fn square(n: usize) -> TriMesh {
+    generators::grid(1.0, 1.0, n, n, DiagonalPattern::Fixed).unwrap()
+}
+
+/// ā = Tᵀ A T and b̄ = Tᵀ B T for constant xy-forms A, B (pullback, thesis
+/// §2.3), T = [e₁ e₂] restricted to the plane.
+fn pullback(mesh: &TriMesh, a_xy: Matrix2<f64>, b_xy: Matrix2<f64>, h: f64) -> ShellRestState {
+    let x = mesh.positions();
+    let (a_bar, b_bar): (Vec<_>, Vec<_>) = mesh
+        .faces()
+        .iter()
+        .map(|f| {
+            let (e1, e2) = (x[f[1]] - x[f[0]], x[f[2]] - x[f[0]]);
+            let t = Matrix2::new(e1.x, e2.x, e1.y, e2.y);
+            (t.transpose() * a_xy * t, t.transpose() * b_xy * t)
+        })
+        .unzip();
+    let n = mesh.num_faces();
+    ShellRestState::try_new(a_bar, b_bar, vec![h; n], vec![StVK::new(1e5, 0.3); n]).unwrap()
+}
+
+/// Static solves of free sheets from a flat start cross indefinite
+/// (buckling) states; per-element PSD projection keeps Newton's steps
+/// full-size there.
+fn projected() -> ShellOptions {
+    ShellOptions {
+        projection: geom_common::assembly::PsdProjection::Clamp(0.0),
+        ..ShellOptions::default()
+    }
+}
+
+fn solve_static(
+    mesh: &TriMesh,
+    rest: ShellRestState,
+    options: ShellOptions,
+) -> (Vec<f64>, f64, f64) {
+    let energy = KoiterShell::new(mesh, rest, NORMALS);
+    let mut sim =
+        ShellSimulation::try_new(mesh.clone(), energy, mesh.flat_positions(), &[], options)
+            .unwrap();
+    let report = sim.solve_static().unwrap();
+    (sim.positions().to_vec(), report.stretching, report.bending)
+}
+
+#[test]
+fn uniform_growth_gives_the_scaled_square_at_zero_energy() {
+    // ā = s² I, b̄ = 0: the exact equilibrium is the square scaled by s.
+    let mesh = square(8);
+    let s = 1.3;
+    let rest = pullback(&mesh, Matrix2::identity() * (s * s), Matrix2::zeros(), 0.01);
+    let (x, stretching, bending) = solve_static(&mesh, rest, projected());
+    // Energies relative to E h ~ 1e3 per unit strain: round-off level.
+    assert!(
+        stretching < 1e-12 && bending < 1e-12,
+        "{stretching:e} {bending:e}"
+    );
+    let rest_x = mesh.positions();
+    for &[a, b] in mesh.topology().edges() {
+        let d = Vector3::new(
+            x[3 * a] - x[3 * b],
+            x[3 * a + 1] - x[3 * b + 1],
+            x[3 * a + 2] - x[3 * b + 2],
+        );
+        let expected = s * (rest_x[a] - rest_x[b]).norm();
+        assert!(
+            (d.norm() - expected).abs() < 1e-8 * expected,
+            "edge ({a}, {b})"
+        );
+    }
+}
+
+/// Rolls an n × n unit square with ā = I, b̄ = diag(κ, 0) and returns
+/// (stretching, bending, initial bending, worst interior eigenvalue error).
+fn roll_square(n: usize, kappa: f64) -> (f64, f64, f64, f64) {
+    let mesh = square(n);
+    let rest = pullback(
+        &mesh,
+        Matrix2::identity(),
+        Matrix2::new(kappa, 0.0, 0.0, 0.0),
+        0.01,
+    );
+    let initial = {
+        let energy = KoiterShell::new(&mesh, rest.clone(), NORMALS);
+        let flat = mesh.flat_positions();
+        (0..mesh.num_faces())
+            .map(|f| {
+                let x_e: Vec<f64> = geom_common::assembly::ElementEnergy::element_dofs(&energy, f)
+                    .iter()
+                    .map(|&d| flat[d])
+                    .collect();
+                energy.element_parts(f, &x_e).1
+            })
+            .sum::<f64>()
+    };
+    let (x, stretching, bending) = solve_static(&mesh, rest, projected());
+    let mut bent = mesh.clone();
+    bent.set_positions(
+        x.chunks_exact(3)
+            .map(|c| Vector3::new(c[0], c[1], c[2]))
+            .collect(),
+    )
+    .unwrap();
+    let (a, b) = rest_forms_of(&bent, NORMALS);
+    let mut worst: f64 = 0.0;
+    for f in 0..bent.num_faces() {
+        let c = mesh.faces()[f]
+            .iter()
+            .map(|&v| mesh.positions()[v])
+            .sum::<Vector3<f64>>()
+            / 3.0;
+        if c.x.min(c.y).min(1.0 - c.x).min(1.0 - c.y) < 0.25 {
+            continue;
+        }
+        let s = a[f].try_inverse().unwrap() * b[f];
+        let (tr, det) = (s.trace(), s.determinant());
+        let disc = (0.25 * tr * tr - det).max(0.0).sqrt();
+        worst = worst
+            .max((0.5 * tr + disc - kappa).abs())
+            .max((0.5 * tr - disc).abs());
+    }
+    (stretching, bending, initial, worst / kappa)
+}
+
+#[test]
+fn prescribed_curvature_rolls_the_square_into_a_cylinder() {
+    // ā = I, b̄ = diag(κ, 0): an isometric cylinder of radius 1/κ around the
+    // y axis has zero continuum energy. Boundary faces cannot reach b̄ (the
+    // height of a boundary edge is zero), which leaves a boundary layer;
+    // inside it (centroids at least ¼ from the edges) a⁻¹b has eigenvalues
+    // κ and 0 with an error that shrinks under refinement.
+    let kappa = 2.0;
+    let coarse = roll_square(12, kappa);
+    let fine = roll_square(24, kappa);
+    for (stretching, bending, initial, _) in [coarse, fine] {
+        // Isometric bending: stretching stays negligible; most of the
+        // prescribed curvature is realised.
+        assert!(stretching < 1e-3 * initial, "{stretching:e} vs {initial:e}");
+        assert!(bending < 0.2 * initial, "{bending:e} vs {initial:e}");
+    }
+    eprintln!(
+        "interior eigenvalue error: {:.4} (12 × 12), {:.4} (24 × 24)",
+        coarse.3, fine.3
+    );
+    assert!(
+        fine.3 < coarse.3,
+        "refinement reduces the interior error: {coarse:?} {fine:?}"
+    );
+    assert!(fine.3 < 0.05, "{fine:?}");
+}
+
+#[test]
+fn lumped_masses_add_up_to_the_total_mass() {
+    let mesh = square(5);
+    let rest = pullback(&mesh, Matrix2::identity() * 4.0, Matrix2::zeros(), 0.002);
+    let masses = lumped_masses(&mesh, &rest, 800.0);
+    // ā = 4 I doubles lengths: rest area 4, mass ρ h A.
+    let total: f64 = masses.iter().sum();
+    assert!((total - 800.0 * 0.002 * 4.0).abs() < 1e-12);
+}
+
+#[test]
+fn a_pinned_sheet_falls_under_gravity_and_damping_dissipates() {
+    let mesh = square(6);
+    let rest = ShellRestState::from_rest_mesh(&mesh, NORMALS, 0.01, StVK::new(1e5, 0.3)).unwrap();
+    let pinned: Vec<usize> = (0..=6).collect(); // the edge y = 0
+    let run = |damping_time: f64| {
+        let options = ShellOptions {
+            density: 100.0,
+            gravity: Vector3::new(0.0, 0.0, -9.81),
+            damping_time,
+            ..ShellOptions::default()
+        };
+        let energy = KoiterShell::new(&mesh, rest.clone(), NORMALS);
+        let mut sim = ShellSimulation::try_new(
+            mesh.clone(),
+            energy,
+            mesh.flat_positions(),
+            &pinned,
+            options,
+        )
+        .unwrap();
+        let mut lowest: f64 = 0.0;
+        let mut last = None;
+        for _ in 0..40 {
+            let r = sim.step(1e-2).unwrap();
+            lowest = lowest.min(
+                sim.positions()
+                    .chunks_exact(3)
+                    .map(|c| c[2])
+                    .fold(0.0, f64::min),
+            );
+            last = Some(r);
+        }
+        for &v in &pinned {
+            assert_eq!(
+                &sim.positions()[3 * v..3 * v + 3],
+                &mesh.flat_positions()[3 * v..3 * v + 3]
+            );
+        }
+        (lowest, last.unwrap().kinetic)
+    };
+    let (drop, kinetic) = run(0.0);
+    let (damped_drop, damped_kinetic) = run(0.05);
+    assert!(drop < -0.05, "the free edge falls: {drop}");
+    assert!(damped_drop < 0.0);
+    assert!(
+        damped_kinetic < kinetic,
+        "damping removes energy: {damped_kinetic} vs {kinetic}"
+    );
+}
