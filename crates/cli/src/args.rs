@@ -47,6 +47,12 @@ pub enum Command {
         #[arg(long = "set", value_name = "KEY.PATH=VALUE")]
         overrides: Vec<String>,
     },
+    /// Koiter shell utilities.
+    Shell {
+        /// What to do.
+        #[command(subcommand)]
+        command: ShellCommand,
+    },
     /// Mesh utilities.
     Mesh {
         /// What to do with the mesh.
@@ -66,5 +72,50 @@ pub enum MeshCommand {
         /// Print JSON instead of text.
         #[arg(long)]
         json: bool,
+    },
+}
+
+/// Which mid-edge normals the shell energy uses.
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+pub enum NormalsArg {
+    /// Normalised sum of the two faces' cross products (the default).
+    AreaWeighted,
+    /// Normalised sum of the two faces' unit normals.
+    UnitAverage,
+}
+
+/// `dreb shell …`.
+#[derive(Debug, Subcommand)]
+pub enum ShellCommand {
+    /// Evaluate the discrete Koiter energy of a deformed mesh against a rest
+    /// mesh (same connectivity): stretching, bending and total.
+    Energy {
+        /// The rest mesh (gives ā, b̄ unless --rest-forms is given).
+        #[arg(long)]
+        rest: PathBuf,
+        /// The deformed mesh.
+        #[arg(long)]
+        deformed: PathBuf,
+        /// Thickness h.
+        #[arg(long)]
+        thickness: f64,
+        /// Young's modulus E.
+        #[arg(long)]
+        young: f64,
+        /// Poisson's ratio ν.
+        #[arg(long)]
+        poisson: f64,
+        /// Per-face rest forms ā, b̄ from a JSON file instead of the rest mesh.
+        #[arg(long)]
+        rest_forms: Option<PathBuf>,
+        /// Mid-edge normals.
+        #[arg(long, value_enum, default_value = "area-weighted")]
+        normals: NormalsArg,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+        /// Also write the energy gradient, one vertex per line (x y z).
+        #[arg(long)]
+        gradient: Option<PathBuf>,
     },
 }

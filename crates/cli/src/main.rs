@@ -4,15 +4,17 @@
 //! usage errors exit with code 2 (clap's convention).
 
 mod args;
+mod experiments;
 mod mesh_info;
 mod run;
 mod scene;
+mod shell_energy;
 
 use std::process::ExitCode;
 
 use clap::Parser;
 
-use args::{Cli, Command, MeshCommand};
+use args::{Cli, Command, MeshCommand, ShellCommand};
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
@@ -38,6 +40,29 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
         Command::Mesh {
             command: MeshCommand::Info { file, json },
         } => mesh_info::mesh_info(&file, json),
+        Command::Shell {
+            command: ShellCommand::Energy {
+                rest,
+                deformed,
+                thickness,
+                young,
+                poisson,
+                rest_forms,
+                normals,
+                json,
+                gradient,
+            },
+        } => shell_energy::shell_energy(&shell_energy::EnergyArgs {
+            rest,
+            deformed,
+            thickness,
+            young,
+            poisson,
+            rest_forms,
+            normals,
+            json,
+            gradient,
+        }),
     }
 }
 

@@ -48,7 +48,7 @@ pub fn run(path: &Path, out: Option<&Path>, force: bool, overrides: &[String]) -
     let mut geometry = None;
     let outcome = loaded.scene.load_geometry().and_then(|g| {
         geometry = Some(GeometrySummary::of(&g));
-        solve(&loaded.scene, g)
+        solve(&loaded.scene, g, &out)
     });
     let report = Report {
         dreb_version: env!("CARGO_PKG_VERSION"),
@@ -64,13 +64,14 @@ pub fn run(path: &Path, out: Option<&Path>, force: bool, overrides: &[String]) -
         },
         error: outcome.as_ref().err().map(|e| format!("{e:#}")),
         geometry,
+        result: outcome.as_ref().ok().cloned(),
     };
     let report_file = out.join("report.json");
     let json = serde_json::to_string_pretty(&report).expect("the report serialises");
     std::fs::write(&report_file, json + "\n")
         .with_context(|| format!("cannot write {}", report_file.display()))?;
     match outcome {
-        Ok(()) => {
+        Ok(_) => {
             println!("run finished: {}", out.display());
             Ok(ExitCode::SUCCESS)
         }
@@ -78,18 +79,25 @@ pub fn run(path: &Path, out: Option<&Path>, force: bool, overrides: &[String]) -
     }
 }
 
-/// Hands the loaded geometry to the scene's solver.
-fn solve(scene: &Scene, _geometry: Geometry) -> Result<()> {
-    let solver = match scene {
-        Scene::Shell(_) => "shell-koiter",
-        Scene::Isometry(_) => "mls-isometry",
-        Scene::Veo(_) => "veo-quasistatic",
-    };
-    bail!(
-        "the `{}` solver ({solver}) is not built yet: `dreb validate` checks this scene, \
-         `dreb run` will run it once the solver lands",
-        scene.kind()
-    )
+/// Hands the loaded geometry to the scene's solver; returns the report's
+/// `result` section.
+fn solve(scene: &Scene, geometry: Geometry, out: &Path) -> Result<serde_json::Value> {
+    match scene {
+        Scene::Shell(s) => {
+            let Geometry::Mesh(mesh) = geometry else {
+                bail!("a shell scene needs a mesh, not a point cloud")
+            };
+            crate::experiments::shell::run(s, *mesh, out)
+        }
+        Scene::Isometry(_) => bail!(
+            "the `isometry` solver (mls-isometry) is not built yet: `dreb validate` checks this \
+             scene, `dreb run` will run it once the solver lands"
+        ),
+        Scene::Veo(_) => bail!(
+            "the `veo` solver (veo-quasistatic) is not built yet: `dreb validate` checks this \
+             scene, `dreb run` will run it once the solver lands"
+        ),
+    }
 }
 
 fn default_run_dir(name: &str, started: SystemTime) -> PathBuf {
@@ -124,6 +132,7 @@ struct Report {
     status: &'static str,
     error: Option<String>,
     geometry: Option<GeometrySummary>,
+    result: Option<serde_json::Value>,
 }
 
 /// Sizes of the loaded geometry.

@@ -17,6 +17,7 @@
 //!   (plane fit or a flat pattern).
 //! - [`mls`]: moving-least-squares deformation gradients (thesis eq. 3.1 and
 //!   the closed form below it) with their constant derivative ∂F/∂y.
+//! - [`alignment`]: rigid (Kabsch) alignment of corresponding point sets.
 //! - [`assembly`], [`linear_solver`], [`newton`]: element energies, sparse
 //!   assembly with a fixed pattern, sparse Cholesky with symbolic reuse and a
 //!   diagonal-shift fallback, and a Newton minimiser with line search.
@@ -28,6 +29,7 @@
 //!   Physical Simulation*, PhD dissertation, 2022 ("thesis" in doc comments).
 #![warn(missing_docs, rustdoc::broken_intra_doc_links)]
 
+pub mod alignment;
 pub mod assembly;
 pub mod error;
 pub mod generators;

@@ -236,18 +236,7 @@ impl ShellSimulation {
     }
 
     fn report(&self, newton: NewtonReport) -> StepReport {
-        let (mut stretching, mut bending) = (0.0, 0.0);
-        for f in 0..self.elastic.num_elements() {
-            let x_e: Vec<f64> = self
-                .elastic
-                .element_dofs(f)
-                .iter()
-                .map(|&d| self.positions[d])
-                .collect();
-            let (s, b) = self.elastic.element_parts(f, &x_e);
-            stretching += s;
-            bending += b;
-        }
+        let (stretching, bending) = self.elastic.energies(&self.positions);
         let kinetic = 0.5
             * self
                 .velocities

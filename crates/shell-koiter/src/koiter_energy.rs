@@ -11,6 +11,7 @@
 use geom_common::TriMesh;
 use geom_common::assembly::ElementEnergy;
 use nalgebra::{DMatrixViewMut, Matrix2, SMatrix, SVector, Vector3};
+use rayon::prelude::*;
 
 use crate::fundamental_forms::{
     FIRST_FORM_BASIS, SECOND_FORM_BASIS, first_fundamental_form, matrix, second_form_from_heights,
@@ -127,6 +128,26 @@ impl KoiterShell {
             t.stretch_scale * mat.norm_sq(t.a_bar_inv, &(a - self.rest.a_bar(f))),
             t.bend_scale * mat.norm_sq(t.a_bar_inv, &(b - t.b_bar)),
         )
+    }
+
+    /// Total stretching and bending energy at positions `x` (flat, all
+    /// vertices). Faces are evaluated in parallel and summed in face order,
+    /// so the result does not depend on the thread count.
+    pub fn energies(&self, x: &[f64]) -> (f64, f64) {
+        let parts: Vec<(f64, f64)> = (0..self.num_elements())
+            .into_par_iter()
+            .map(|f| {
+                let mut x_e = [0.0; 18];
+                let dofs = self.element_dofs(f);
+                for (slot, &d) in x_e.iter_mut().zip(dofs) {
+                    *slot = x[d];
+                }
+                self.element_parts(f, &x_e[..dofs.len()])
+            })
+            .collect();
+        parts
+            .iter()
+            .fold((0.0, 0.0), |(s, b), (ds, db)| (s + ds, b + db))
     }
 
     /// Gradient and (optionally) Hessian of face `f` into 18-sized buffers in

@@ -13,7 +13,7 @@
 mod check;
 mod geometry;
 mod isometry;
-mod shell;
+pub mod shell;
 mod time;
 mod veo;
 

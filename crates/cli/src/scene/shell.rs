@@ -1,8 +1,8 @@
 //! `kind = "shell"`: the discrete Koiter shell (thesis chapter 2).
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
-use anyhow::Result;
+use anyhow::{Result, bail};
 use serde::{Deserialize, Serialize};
 
 use super::time::TimeStepping;
@@ -12,12 +12,24 @@ use super::{Geometry, MeshSource, check};
 #[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct ShellScene {
+    /// Mid-edge normals: "area_weighted" (default) or "unit_average".
+    #[serde(default)]
+    pub normals: shell_koiter::MidEdgeNormals,
     /// `[mesh]`: the rest mesh.
     pub mesh: MeshSource,
     /// `[material]`.
     pub material: ShellMaterial,
-    /// `[time]`.
-    pub time: TimeStepping,
+    /// `[rest]`: how ā and b̄ are chosen.
+    #[serde(default)]
+    pub rest: RestSpec,
+    /// `[solve]`.
+    #[serde(default)]
+    pub solve: SolveSpec,
+    /// `[time]`: required for dynamic solves.
+    pub time: Option<TimeStepping>,
+    /// `[pins]`: vertices held fixed.
+    #[serde(default)]
+    pub pins: Pins,
 }
 
 /// `[material]` of a shell: homogeneous thickness and St.Venant–Kirchhoff
@@ -33,12 +45,114 @@ pub struct ShellMaterial {
     pub poisson: f64,
     /// Density ρ in kg/m³.
     pub density: f64,
+    /// Kelvin–Voigt viscosity η in Pa·s (0: no damping).
+    #[serde(default)]
+    pub viscosity: f64,
+}
+
+/// `[rest]`: the rest fundamental forms (thesis §2.3, "Choosing rest
+/// fundamental forms").
+#[derive(Debug, Clone, Default, Deserialize, Serialize)]
+#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+pub enum RestSpec {
+    /// ā, b̄ of the mesh as given: no growth.
+    #[default]
+    Mesh,
+    /// ā = s² I, b̄ = 0 on a flat mesh in z = 0 (pulled back per face).
+    UniformGrowth {
+        /// Linear growth factor s.
+        scale: f64,
+    },
+    /// ā = I, b̄ = κ d dᵀ on a flat mesh: a cylinder of radius 1/κ whose
+    /// axis is orthogonal to the unit direction d in the plane.
+    Cylinder {
+        /// Curvature κ.
+        curvature: f64,
+        /// In-plane direction d of curvature.
+        #[serde(default = "x_axis")]
+        direction: [f64; 2],
+    },
+    /// The stereographic metric of a sphere of radius R on a flat disk, with
+    /// b̄ = ā/R: the disk grows into the sphere.
+    Sphere {
+        /// Sphere radius R.
+        radius: f64,
+    },
+    /// Per-face ā, b̄ from a JSON file.
+    File {
+        /// Path, relative to the scene file.
+        path: PathBuf,
+    },
+}
+
+fn x_axis() -> [f64; 2] {
+    [1.0, 0.0]
+}
+
+/// `[solve]`: static equilibrium or dynamics, and Newton's settings.
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct SolveSpec {
+    /// "static" or "dynamic".
+    pub mode: SolveMode,
+    /// Gravitational acceleration (m/s²).
+    pub gravity: [f64; 3],
+    /// Newton iterations per solve at most.
+    pub max_iterations: usize,
+    /// Newton stops when ‖∇E‖ falls below this.
+    pub gradient_tolerance: f64,
+    /// Project element Hessians to positive semi-definite.
+    pub psd_projection: bool,
+    /// Random out-of-plane perturbation of the initial (and rest) mesh,
+    /// relative to the mean edge length, to break the symmetry of flat
+    /// shells; by default 1e-4 when the rest state is flat (b̄ = 0), else 0.
+    pub perturbation: Option<f64>,
+    /// Seed of the perturbation.
+    pub seed: u64,
+}
+
+impl Default for SolveSpec {
+    fn default() -> Self {
+        Self {
+            mode: SolveMode::Static,
+            gravity: [0.0; 3],
+            max_iterations: 200,
+            gradient_tolerance: 1e-9,
+            psd_projection: false,
+            perturbation: None,
+            seed: 0,
+        }
+    }
+}
+
+/// How the shell is solved.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SolveMode {
+    /// Minimise elastic plus gravitational energy.
+    Static,
+    /// Implicit Euler over `[time]`.
+    Dynamic,
+}
+
+/// `[pins]`: vertices held where they start.
+#[derive(Debug, Clone, Default, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct Pins {
+    /// Vertex indices.
+    #[serde(default)]
+    pub vertices: Vec<usize>,
 }
 
 impl ShellScene {
     /// Makes file paths absolute.
     pub fn resolve_paths(&mut self, base: &Path) {
         self.mesh.resolve_paths(base);
+        if let RestSpec::File { path } = &mut self.rest {
+            if path.is_relative() {
+                *path = base.join(&*path);
+            }
+        }
     }
 
     /// Range-checks every value.
@@ -48,7 +162,41 @@ impl ShellScene {
         check::positive("material.young", self.material.young)?;
         check::in_half_open("material.poisson", self.material.poisson, 0.0, 0.5)?;
         check::positive("material.density", self.material.density)?;
-        self.time.check()
+        check::in_half_open("material.viscosity", self.material.viscosity, 0.0, f64::INFINITY)?;
+        match &self.rest {
+            RestSpec::Mesh | RestSpec::File { .. } => {}
+            RestSpec::UniformGrowth { scale } => check::positive("rest.scale", *scale)?,
+            RestSpec::Cylinder {
+                curvature,
+                direction,
+            } => {
+                if !curvature.is_finite() {
+                    bail!("key `rest.curvature` = {curvature}: must be finite");
+                }
+                let norm = (direction[0].powi(2) + direction[1].powi(2)).sqrt();
+                if !(norm.is_finite() && norm > 0.0) {
+                    bail!("key `rest.direction` = {direction:?}: must be a non-zero vector");
+                }
+            }
+            RestSpec::Sphere { radius } => check::positive("rest.radius", *radius)?,
+        }
+        let s = &self.solve;
+        if !s.gravity.iter().all(|g| g.is_finite()) {
+            bail!("key `solve.gravity` = {:?}: must be finite", s.gravity);
+        }
+        check::at_least("solve.max_iterations", s.max_iterations, 1)?;
+        check::positive("solve.gradient_tolerance", s.gradient_tolerance)?;
+        if let Some(p) = s.perturbation {
+            check::in_half_open("solve.perturbation", p, 0.0, 0.1)?;
+        }
+        match (s.mode, &self.time) {
+            (SolveMode::Dynamic, None) => {
+                bail!("`solve.mode = \"dynamic\"` needs a [time] section with dt and duration")
+            }
+            (_, Some(time)) => time.check()?,
+            (SolveMode::Static, None) => {}
+        }
+        Ok(())
     }
 
     /// Loads the rest mesh.

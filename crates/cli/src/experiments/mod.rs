@@ -1,0 +1,3 @@
+//! Solver runs, one module per scene kind.
+
+pub mod shell;

@@ -1,0 +1,223 @@
+//! Runs a `kind = "shell"` scene: builds the rest state, solves statically or
+//! dynamically, writes `final.obj`, and measures the analytic benchmarks of
+//! thesis §2.7.1 where the rest state has an exact solution.
+
+use std::path::Path;
+
+use anyhow::{Context, Result};
+use geom_common::alignment::aligned_distances;
+use geom_common::newton::NewtonOptions;
+use geom_common::{TriMesh, io};
+use nalgebra::{Vector2, Vector3};
+use rand::{Rng, SeedableRng};
+use serde_json::{Value, json};
+use shell_koiter::dynamics::{ShellOptions, ShellSimulation, StepReport};
+use shell_koiter::growth::{self, RestForms, StereographicSphere};
+use shell_koiter::rest_state::rest_forms_of;
+use shell_koiter::{KoiterShell, StVK};
+
+use crate::scene::shell::{RestSpec, SolveMode};
+use crate::scene::ShellScene;
+
+/// Default symmetry-breaking amplitude for rest-flat shells, relative to the
+/// mean edge length (thesis §2.5, "Symmetry-Breaking").
+const FLAT_PERTURBATION: f64 = 1e-4;
+
+/// Runs the scene on `mesh`, writing into `out`; returns the report's
+/// `solver` and `analysis` sections.
+pub fn run(scene: &ShellScene, mesh: TriMesh, out: &Path) -> Result<Value> {
+    let n = mesh.num_faces();
+    let forms = rest_forms(scene, &mesh)?;
+    let flat_rest = forms.b_bar().iter().all(|b| b.iter().all(|&x| x == 0.0));
+    let m = &scene.material;
+    let rest = forms.into_rest_state(vec![m.thickness; n], vec![StVK::new(m.young, m.poisson); n])?;
+    let amplitude = scene
+        .solve
+        .perturbation
+        .unwrap_or(if flat_rest { FLAT_PERTURBATION } else { 0.0 });
+    let initial = perturbed(&mesh, amplitude, scene.solve.seed);
+    let options = ShellOptions {
+        density: m.density,
+        gravity: Vector3::from(scene.solve.gravity),
+        damping_time: m.viscosity / m.young,
+        newton: NewtonOptions {
+            max_iterations: scene.solve.max_iterations,
+            gradient_tolerance: scene.solve.gradient_tolerance,
+            ..NewtonOptions::default()
+        },
+        projection: if scene.solve.psd_projection {
+            geom_common::assembly::PsdProjection::Clamp(0.0)
+        } else {
+            geom_common::assembly::PsdProjection::None
+        },
+    };
+    let energy = KoiterShell::new(&mesh, rest, scene.normals);
+    let mut sim = ShellSimulation::try_new(mesh.clone(), energy, initial, &scene.pins.vertices, options)?;
+
+    let clock = std::time::Instant::now();
+    let solver = match (scene.solve.mode, &scene.time) {
+        (SolveMode::Dynamic, Some(time)) => {
+            let steps = (time.duration / time.dt).round().max(1.0) as usize;
+            let mut iterations = Vec::with_capacity(steps);
+            let mut last = None;
+            for step in 0..steps {
+                let r = sim
+                    .step(time.dt)
+                    .with_context(|| format!("time step {step} (t = {:.6e} s)", sim.time()))?;
+                iterations.push(r.newton.iterations);
+                last = Some(r);
+            }
+            let last = last.expect("at least one step");
+            json!({
+                "mode": "dynamic",
+                "steps": steps,
+                "dt": time.dt,
+                "simulated_time": sim.time(),
+                "newton_iterations_total": iterations.iter().sum::<usize>(),
+                "newton_iterations_max": iterations.iter().max(),
+                "wall_time_per_step_seconds": clock.elapsed().as_secs_f64() / steps as f64,
+                "final": step_json(&last),
+            })
+        }
+        _ => {
+            let r = sim.solve_static().context("static solve")?;
+            json!({
+                "mode": "static",
+                "wall_time_seconds": clock.elapsed().as_secs_f64(),
+                "final": step_json(&r),
+            })
+        }
+    };
+
+    let mut deformed = mesh.clone();
+    deformed.set_positions(to_points(sim.positions()))?;
+    let final_obj = out.join("final.obj");
+    io::write_mesh(&final_obj, &deformed)?;
+    Ok(json!({
+        "solver": solver,
+        "perturbation": amplitude,
+        "analysis": analysis(scene, &mesh, &deformed),
+    }))
+}
+
+fn step_json(r: &StepReport) -> Value {
+    json!({
+        "newton_iterations": r.newton.iterations,
+        "gradient_norm": r.newton.gradient_norm,
+        "line_search_steps": r.newton.line_search_steps,
+        "shifts_used": r.newton.shifts_used,
+        "stretching_energy": r.stretching,
+        "bending_energy": r.bending,
+        "kinetic_energy": r.kinetic,
+    })
+}
+
+fn rest_forms(scene: &ShellScene, mesh: &TriMesh) -> Result<RestForms> {
+    Ok(match &scene.rest {
+        RestSpec::Mesh => RestForms::no_growth(mesh, scene.normals)?,
+        RestSpec::UniformGrowth { scale } => {
+            growth::pullback(mesh, growth::uniform_growth_xy(*scale), growth::zero_xy)?
+        }
+        RestSpec::Cylinder {
+            curvature,
+            direction,
+        } => growth::pullback(
+            mesh,
+            growth::identity_xy,
+            growth::cylinder_curvature_xy(*curvature, Vector2::from(*direction)),
+        )?,
+        RestSpec::Sphere { radius } => StereographicSphere { radius: *radius }.rest_forms(mesh)?,
+        RestSpec::File { path } => RestForms::read_json(path, mesh.num_faces())?,
+    })
+}
+
+/// Initial positions with a seeded random offset along the vertex normals of
+/// at most `amplitude` times the mean edge length.
+fn perturbed(mesh: &TriMesh, amplitude: f64, seed: u64) -> Vec<f64> {
+    let mut x = mesh.flat_positions();
+    if amplitude == 0.0 {
+        return x;
+    }
+    let p = mesh.positions();
+    let edges = mesh.topology().edges();
+    let mean_edge = edges.iter().map(|&[a, b]| (p[a] - p[b]).norm()).sum::<f64>() / edges.len() as f64;
+    let mut normals = vec![Vector3::zeros(); p.len()];
+    for (f, face) in mesh.faces().iter().enumerate() {
+        let n = mesh.face_area_normal(f);
+        for &v in face {
+            normals[v] += n;
+        }
+    }
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
+    for (v, n) in normals.iter().enumerate() {
+        let Some(n) = n.try_normalize(0.0) else { continue };
+        let offset = n * (amplitude * mean_edge * rng.random_range(-1.0..1.0));
+        for d in 0..3 {
+            x[3 * v + d] += offset[d];
+        }
+    }
+    x
+}
+
+fn to_points(x: &[f64]) -> Vec<Vector3<f64>> {
+    x.chunks_exact(3).map(|c| Vector3::new(c[0], c[1], c[2])).collect()
+}
+
+/// The analytic benchmarks of thesis §2.7.1 that have an exact answer.
+fn analysis(scene: &ShellScene, rest: &TriMesh, deformed: &TriMesh) -> Value {
+    let x0 = rest.positions();
+    match &scene.rest {
+        RestSpec::UniformGrowth { scale } => {
+            let exact: Vec<Vector3<f64>> = x0.iter().map(|p| p * *scale).collect();
+            let (rms, max) = aligned_distances(deformed.positions(), &exact);
+            json!({ "exact": "scaled square", "rms_distance": rms, "max_distance": max })
+        }
+        RestSpec::Cylinder {
+            curvature,
+            direction,
+        } => {
+            // The flat sheet rolled toward +z around an axis orthogonal to d
+            // (b̄ = κ d dᵀ bends toward the +z normal).
+            let d = Vector2::from(*direction).normalize();
+            let u0 = x0.iter().map(|p| p.xy().dot(&d)).sum::<f64>() / x0.len() as f64;
+            let (d3, w3) = (Vector3::new(d.x, d.y, 0.0), Vector3::new(-d.y, d.x, 0.0));
+            let radius = 1.0 / curvature;
+            let exact: Vec<Vector3<f64>> = x0
+                .iter()
+                .map(|p| {
+                    let (u, w) = (p.xy().dot(&d) - u0, p.xy().dot(&Vector2::new(-d.y, d.x)));
+                    let angle = curvature * u;
+                    d3 * (radius * angle.sin())
+                        + w3 * w
+                        + Vector3::z() * (radius * (1.0 - angle.cos()))
+                })
+                .collect();
+            let (rms, max) = aligned_distances(deformed.positions(), &exact);
+            json!({ "exact": "cylinder", "radius": radius, "rms_distance": rms, "max_distance": max })
+        }
+        RestSpec::Sphere { radius } => {
+            // Mean curvature tr(a⁻¹b)/2 over faces whose rest centroid lies
+            // within half the disk's radius, away from the flared rim.
+            let (a, b) = rest_forms_of(deformed, scene.normals);
+            let rim = x0.iter().map(|p| p.xy().norm()).fold(0.0, f64::max);
+            let (mut sum, mut count) = (0.0, 0usize);
+            for (f, face) in rest.faces().iter().enumerate() {
+                let c = face.iter().map(|&v| x0[v]).sum::<Vector3<f64>>() / 3.0;
+                if c.xy().norm() > 0.5 * rim {
+                    continue;
+                }
+                sum += 0.5 * (a[f].try_inverse().expect("non-degenerate") * b[f]).trace();
+                count += 1;
+            }
+            let mean = sum / count.max(1) as f64;
+            json!({
+                "exact": "sphere",
+                "radius": radius,
+                "interior_mean_curvature": mean,
+                "interior_mean_curvature_times_radius": mean * radius,
+                "interior_faces": count,
+            })
+        }
+        RestSpec::Mesh | RestSpec::File { .. } => Value::Null,
+    }
+}
