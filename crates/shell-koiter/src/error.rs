@@ -52,4 +52,25 @@ pub enum ShellError {
     /// An error from the shared geometry and numerics crate.
     #[error(transparent)]
     Geom(#[from] geom_common::Error),
+    /// A scalar parameter (a coefficient, time step, rate or width) is NaN,
+    /// infinite or out of range.
+    #[error("parameter `{name}` is invalid ({value}): {reason}")]
+    InvalidParameter {
+        /// Parameter name.
+        name: String,
+        /// The value.
+        value: f64,
+        /// What is required.
+        reason: &'static str,
+    },
+    /// An index (a vertex or face of a region, say) is out of range.
+    #[error("`{name}` holds index {index}, but only {len} exist")]
+    IndexOutOfRange {
+        /// What the index refers to.
+        name: String,
+        /// The offending index.
+        index: usize,
+        /// Number of valid indices.
+        len: usize,
+    },
 }
