@@ -14,6 +14,8 @@
 //! - [`rest_state`]: per-face ā, b̄, thickness and material.
 //! - [`koiter_energy`]: [`KoiterShell`], the elastic energy as an
 //!   [`geom_common::assembly::ElementEnergy`].
+//! - [`diffusion`]: moisture or heat diffusion through the thickness and along
+//!   the sheet (thesis eqs. 2.4–2.5).
 //!
 //! ## Conventions
 //! Faces are counter-clockwise; the face normal is (v₁ − v₀) × (v₂ − v₀) and
@@ -28,6 +30,7 @@
 //!   discrete shape operators on general meshes*, Eurographics 2006.
 #![warn(missing_docs, rustdoc::broken_intra_doc_links)]
 
+pub mod diffusion;
 pub mod error;
 pub mod fundamental_forms;
 pub mod koiter_energy;
