@@ -16,6 +16,8 @@
 //!   static equilibrium, pinned vertices.
 //! - [`koiter_energy`]: [`KoiterShell`], the elastic energy as an
 //!   [`geom_common::assembly::ElementEnergy`].
+//! - [`diffusion`]: moisture or heat diffusion through the thickness and along
+//!   the sheet (thesis eqs. 2.4–2.5).
 //!
 //! ## Conventions
 //! Faces are counter-clockwise; the face normal is (v₁ − v₀) × (v₂ − v₀) and
@@ -30,6 +32,7 @@
 //!   discrete shape operators on general meshes*, Eurographics 2006.
 #![warn(missing_docs, rustdoc::broken_intra_doc_links)]
 
+pub mod diffusion;
 pub mod dynamics;
 pub mod error;
 pub mod fundamental_forms;
