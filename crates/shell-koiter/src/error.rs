@@ -52,4 +52,33 @@ pub enum ShellError {
     /// An error from the shared geometry and numerics crate.
     #[error(transparent)]
     Geom(#[from] geom_common::Error),
+    /// Rest forms given in (x, y) coordinates need a mesh in the plane z = 0.
+    #[error(
+        "pulled-back rest forms need a mesh in the plane z = 0, but vertex {vertex} has z = {z:e}"
+    )]
+    NotFlat {
+        /// The first vertex off the plane.
+        vertex: usize,
+        /// Its z coordinate.
+        z: f64,
+    },
+    /// A swelling factor 1 + mμ of a face is not positive, so the grown
+    /// metric would collapse or flip.
+    #[error("swelling factor {factor_name} = {factor} of face {face} is not positive")]
+    SwellingFactorNotPositive {
+        /// Face index.
+        face: usize,
+        /// Which factor, e.g. `1 + m⁺μ`.
+        factor_name: &'static str,
+        /// Its value.
+        factor: f64,
+    },
+    /// A rest-forms JSON document is malformed.
+    #[error("{origin}: invalid rest-forms JSON: {source}")]
+    Json {
+        /// The file, or `<string>` for in-memory input.
+        origin: String,
+        /// The parser's error, with line and column.
+        source: serde_json::Error,
+    },
 }

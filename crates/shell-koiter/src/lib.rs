@@ -12,6 +12,7 @@
 //!   gradients and Hessians, for area-weighted and unit-average mid-edge
 //!   normals.
 //! - [`rest_state`]: per-face ā, b̄, thickness and material.
+//! - [`growth`]: rest forms ā, b̄ from growth and swelling laws and JSON files.
 //! - [`koiter_energy`]: [`KoiterShell`], the elastic energy as an
 //!   [`geom_common::assembly::ElementEnergy`].
 //!
@@ -30,6 +31,7 @@
 
 pub mod error;
 pub mod fundamental_forms;
+pub mod growth;
 pub mod koiter_energy;
 pub mod material;
 pub mod midedge;
