@@ -1,0 +1,3 @@
+//! Integration tests of `shell-koiter`.
+
+mod shell_koiter_tests;
