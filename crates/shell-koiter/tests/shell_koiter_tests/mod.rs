@@ -1,0 +1,4 @@
+mod diffusion;
+mod dynamics;
+mod growth;
+mod koiter_energy;
