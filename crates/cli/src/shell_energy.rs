@@ -90,7 +90,10 @@ pub fn shell_energy(args: &EnergyArgs) -> Result<ExitCode> {
         std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))?;
     }
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&report).expect("serialisable"));
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&report).expect("serialisable")
+        );
     } else {
         println!("stretching: {:.17e}", report.stretching);
         println!("bending:    {:.17e}", report.bending);

@@ -26,8 +26,13 @@ fn assembly(c: &mut Criterion) {
     group.sample_size(10);
     for faces in [10_000, 100_000] {
         let (mesh, x) = bent_grid(faces);
-        let rest = ShellRestState::from_rest_mesh(&mesh, MidEdgeNormals::AreaWeighted, 1e-3, StVK::new(1e6, 0.3))
-            .unwrap();
+        let rest = ShellRestState::from_rest_mesh(
+            &mesh,
+            MidEdgeNormals::AreaWeighted,
+            1e-3,
+            StVK::new(1e6, 0.3),
+        )
+        .unwrap();
         let energy = KoiterShell::new(&mesh, rest, MidEdgeNormals::AreaWeighted);
         let pattern = HessianPattern::new(&energy, x.len());
         let mut values = pattern.new_values();
@@ -35,7 +40,10 @@ fn assembly(c: &mut Criterion) {
         let mut assembler = Assembler::new(pattern);
         group.throughput(Throughput::Elements(mesh.num_faces() as u64));
         for threads in [1, 2] {
-            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
             group.bench_with_input(
                 BenchmarkId::new(format!("{threads}_threads"), mesh.num_faces()),
                 &threads,
@@ -64,8 +72,13 @@ fn newton_iteration(c: &mut Criterion) {
         .iter()
         .flat_map(|p| [p.x, p.y, 0.5 * (p.x * p.x + p.y * p.y)])
         .collect();
-    let rest = ShellRestState::from_rest_mesh(&mesh, MidEdgeNormals::AreaWeighted, 1e-2, StVK::new(1e5, 0.3))
-        .unwrap();
+    let rest = ShellRestState::from_rest_mesh(
+        &mesh,
+        MidEdgeNormals::AreaWeighted,
+        1e-2,
+        StVK::new(1e5, 0.3),
+    )
+    .unwrap();
     let energy = KoiterShell::new(&mesh, rest, MidEdgeNormals::AreaWeighted);
     // Pin the centre vertex so the Hessian has no rigid translations; the
     // shift handles the remaining rotations as in a Newton step.

@@ -50,19 +50,24 @@ pub struct ShellOptions {
     pub damping_time: f64,
     /// Newton settings for each step or static solve.
     pub newton: NewtonOptions,
+    /// A time step's Newton also stops when ‖∇Φ‖ falls below this fraction
+    /// of its value at the explicit-step guess (0 disables the relative test).
+    pub step_relative_tolerance: f64,
     /// Per-element projection of the Hessian to positive semi-definite
     /// (off by default: exact Hessian with the diagonal-shift fallback).
     pub projection: PsdProjection,
 }
 
 impl Default for ShellOptions {
-    /// Density 1000, no gravity, no damping, default Newton, exact Hessian.
+    /// Density 1000, no gravity, no damping, default Newton (plus a relative
+    /// tolerance of 10⁻⁶ per time step), exact Hessian.
     fn default() -> Self {
         Self {
             density: 1000.0,
             gravity: Vector3::zeros(),
             damping_time: 0.0,
             newton: NewtonOptions::default(),
+            step_relative_tolerance: 1e-6,
             projection: PsdProjection::None,
         }
     }
@@ -215,7 +220,12 @@ impl ShellSimulation {
                 *xi = self.inertia.target[i];
             }
         }
-        let report = self.minimize(&mut x, damping.as_ref())?;
+        let mut newton = self.options.newton.clone();
+        if self.options.step_relative_tolerance > 0.0 {
+            newton.relative_gradient_tolerance = self.options.step_relative_tolerance;
+            newton.gradient_scale = self.free_gradient_norm(&x, damping.as_ref());
+        }
+        let report = self.minimize(&mut x, damping.as_ref(), &newton)?;
         for i in 0..x.len() {
             self.velocities[i] = (x[i] - start[i]) / dt;
         }
@@ -229,7 +239,8 @@ impl ShellSimulation {
     pub fn solve_static(&mut self) -> Result<StepReport> {
         self.inertia.inv_dt2 = 0.0;
         let mut x = self.positions.clone();
-        let report = self.minimize(&mut x, None)?;
+        let newton = self.options.newton.clone();
+        let report = self.minimize(&mut x, None, &newton)?;
         self.positions = x;
         self.velocities.iter_mut().for_each(|v| *v = 0.0);
         Ok(self.report(report))
@@ -252,7 +263,30 @@ impl ShellSimulation {
         }
     }
 
-    fn minimize(&mut self, x: &mut [f64], damping: Option<&KoiterShell>) -> Result<NewtonReport> {
+    /// ‖∇Φ(x)‖ over the free DOFs.
+    fn free_gradient_norm(&mut self, x: &[f64], damping: Option<&KoiterShell>) -> f64 {
+        let energy = StepEnergy {
+            elastic: &self.elastic,
+            damping,
+            inertia: &self.inertia,
+        };
+        let mut g = vec![0.0; x.len()];
+        self.assembler.gradient_into(&energy, x, &mut g);
+        let pattern = self.assembler.pattern();
+        g.iter()
+            .enumerate()
+            .filter(|(i, _)| pattern.reduced_index(*i).is_some())
+            .map(|(_, v)| v * v)
+            .sum::<f64>()
+            .sqrt()
+    }
+
+    fn minimize(
+        &mut self,
+        x: &mut [f64],
+        damping: Option<&KoiterShell>,
+        newton: &NewtonOptions,
+    ) -> Result<NewtonReport> {
         let energy = StepEnergy {
             elastic: &self.elastic,
             damping,
@@ -263,9 +297,7 @@ impl ShellSimulation {
             assembler: &mut self.assembler,
             projection: self.options.projection,
         };
-        Ok(self
-            .newton
-            .minimize(&mut objective, x, &self.options.newton)?)
+        Ok(self.newton.minimize(&mut objective, x, newton)?)
     }
 
     /// The damping energy for a step of length `dt` from the current state.

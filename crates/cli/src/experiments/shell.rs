@@ -16,8 +16,8 @@ use shell_koiter::growth::{self, RestForms, StereographicSphere};
 use shell_koiter::rest_state::rest_forms_of;
 use shell_koiter::{KoiterShell, StVK};
 
-use crate::scene::shell::{RestSpec, SolveMode};
 use crate::scene::ShellScene;
+use crate::scene::shell::{RestSpec, SolveMode};
 
 /// Default symmetry-breaking amplitude for rest-flat shells, relative to the
 /// mean edge length (thesis §2.5, "Symmetry-Breaking").
@@ -30,11 +30,24 @@ pub fn run(scene: &ShellScene, mesh: TriMesh, out: &Path) -> Result<Value> {
     let forms = rest_forms(scene, &mesh)?;
     let flat_rest = forms.b_bar().iter().all(|b| b.iter().all(|&x| x == 0.0));
     let m = &scene.material;
-    let rest = forms.into_rest_state(vec![m.thickness; n], vec![StVK::new(m.young, m.poisson); n])?;
-    let amplitude = scene
-        .solve
-        .perturbation
-        .unwrap_or(if flat_rest { FLAT_PERTURBATION } else { 0.0 });
+    let thickness = vec![m.thickness; n];
+    let material = vec![StVK::new(m.young, m.poisson); n];
+    let ramp = scene.solve.rest_ramp_time;
+    let start_forms = if scene.solve.mode == SolveMode::Dynamic && ramp > 0.0 {
+        Some((RestForms::no_growth(&mesh, scene.normals)?, forms.clone()))
+    } else {
+        None
+    };
+    let rest = match &start_forms {
+        Some((start, _)) => start.clone(),
+        None => forms,
+    }
+    .into_rest_state(thickness.clone(), material.clone())?;
+    let amplitude =
+        scene
+            .solve
+            .perturbation
+            .unwrap_or(if flat_rest { FLAT_PERTURBATION } else { 0.0 });
     let initial = perturbed(&mesh, amplitude, scene.solve.seed);
     let options = ShellOptions {
         density: m.density,
@@ -45,6 +58,7 @@ pub fn run(scene: &ShellScene, mesh: TriMesh, out: &Path) -> Result<Value> {
             gradient_tolerance: scene.solve.gradient_tolerance,
             ..NewtonOptions::default()
         },
+        step_relative_tolerance: scene.solve.step_relative_tolerance,
         projection: if scene.solve.psd_projection {
             geom_common::assembly::PsdProjection::Clamp(0.0)
         } else {
@@ -52,7 +66,8 @@ pub fn run(scene: &ShellScene, mesh: TriMesh, out: &Path) -> Result<Value> {
         },
     };
     let energy = KoiterShell::new(&mesh, rest, scene.normals);
-    let mut sim = ShellSimulation::try_new(mesh.clone(), energy, initial, &scene.pins.vertices, options)?;
+    let mut sim =
+        ShellSimulation::try_new(mesh.clone(), energy, initial, &scene.pins.vertices, options)?;
 
     let clock = std::time::Instant::now();
     let solver = match (scene.solve.mode, &scene.time) {
@@ -61,6 +76,15 @@ pub fn run(scene: &ShellScene, mesh: TriMesh, out: &Path) -> Result<Value> {
             let mut iterations = Vec::with_capacity(steps);
             let mut last = None;
             for step in 0..steps {
+                if let Some((start, target)) = &start_forms {
+                    let w = ((sim.time() + time.dt) / ramp).min(1.0);
+                    let blended = blend(start, target, w)?;
+                    // Growth changes the mass with the rest area.
+                    sim.set_rest_state(
+                        blended.into_rest_state(thickness.clone(), material.clone())?,
+                        true,
+                    );
+                }
                 let r = sim
                     .step(time.dt)
                     .with_context(|| format!("time step {step} (t = {:.6e} s)", sim.time()))?;
@@ -98,6 +122,21 @@ pub fn run(scene: &ShellScene, mesh: TriMesh, out: &Path) -> Result<Value> {
         "perturbation": amplitude,
         "analysis": analysis(scene, &mesh, &deformed),
     }))
+}
+
+/// (1 − w) · start + w · target, face by face (a convex combination of SPD
+/// matrices stays SPD).
+fn blend(start: &RestForms, target: &RestForms, w: f64) -> Result<RestForms> {
+    let mix = |a: &[nalgebra::Matrix2<f64>], b: &[nalgebra::Matrix2<f64>]| {
+        a.iter()
+            .zip(b)
+            .map(|(x, y)| x * (1.0 - w) + y * w)
+            .collect::<Vec<_>>()
+    };
+    Ok(RestForms::try_new(
+        mix(start.a_bar(), target.a_bar()),
+        mix(start.b_bar(), target.b_bar()),
+    )?)
 }
 
 fn step_json(r: &StepReport) -> Value {
@@ -140,7 +179,11 @@ fn perturbed(mesh: &TriMesh, amplitude: f64, seed: u64) -> Vec<f64> {
     }
     let p = mesh.positions();
     let edges = mesh.topology().edges();
-    let mean_edge = edges.iter().map(|&[a, b]| (p[a] - p[b]).norm()).sum::<f64>() / edges.len() as f64;
+    let mean_edge = edges
+        .iter()
+        .map(|&[a, b]| (p[a] - p[b]).norm())
+        .sum::<f64>()
+        / edges.len() as f64;
     let mut normals = vec![Vector3::zeros(); p.len()];
     for (f, face) in mesh.faces().iter().enumerate() {
         let n = mesh.face_area_normal(f);
@@ -150,7 +193,9 @@ fn perturbed(mesh: &TriMesh, amplitude: f64, seed: u64) -> Vec<f64> {
     }
     let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
     for (v, n) in normals.iter().enumerate() {
-        let Some(n) = n.try_normalize(0.0) else { continue };
+        let Some(n) = n.try_normalize(0.0) else {
+            continue;
+        };
         let offset = n * (amplitude * mean_edge * rng.random_range(-1.0..1.0));
         for d in 0..3 {
             x[3 * v + d] += offset[d];
@@ -160,7 +205,9 @@ fn perturbed(mesh: &TriMesh, amplitude: f64, seed: u64) -> Vec<f64> {
 }
 
 fn to_points(x: &[f64]) -> Vec<Vector3<f64>> {
-    x.chunks_exact(3).map(|c| Vector3::new(c[0], c[1], c[2])).collect()
+    x.chunks_exact(3)
+        .map(|c| Vector3::new(c[0], c[1], c[2]))
+        .collect()
 }
 
 /// The analytic benchmarks of thesis §2.7.1 that have an exact answer.

@@ -89,9 +89,10 @@ fn x_axis() -> [f64; 2] {
     [1.0, 0.0]
 }
 
-/// `[solve]`: static equilibrium or dynamics, and Newton's settings.
+/// `[solve]`: static equilibrium or dynamics, and Newton's settings; every
+/// key has a default.
 #[derive(Debug, Clone, Deserialize, Serialize)]
-#[serde(deny_unknown_fields)]
+#[serde(default, deny_unknown_fields)]
 pub struct SolveSpec {
     /// "static" or "dynamic".
     pub mode: SolveMode,
@@ -101,8 +102,15 @@ pub struct SolveSpec {
     pub max_iterations: usize,
     /// Newton stops when ‖∇E‖ falls below this.
     pub gradient_tolerance: f64,
+    /// A time step's Newton also stops when ‖∇Φ‖ is below this fraction of
+    /// its value at the explicit-step guess.
+    pub step_relative_tolerance: f64,
     /// Project element Hessians to positive semi-definite.
     pub psd_projection: bool,
+    /// Dynamic solves blend the rest forms linearly from the mesh's own
+    /// (a⁰, b⁰) to the prescribed (ā, b̄) over this many seconds (0: the
+    /// prescribed forms from the start).
+    pub rest_ramp_time: f64,
     /// Random out-of-plane perturbation of the initial (and rest) mesh,
     /// relative to the mean edge length, to break the symmetry of flat
     /// shells; by default 1e-4 when the rest state is flat (b̄ = 0), else 0.
@@ -118,7 +126,9 @@ impl Default for SolveSpec {
             gravity: [0.0; 3],
             max_iterations: 200,
             gradient_tolerance: 1e-9,
+            step_relative_tolerance: 1e-6,
             psd_projection: false,
+            rest_ramp_time: 0.0,
             perturbation: None,
             seed: 0,
         }
@@ -148,10 +158,10 @@ impl ShellScene {
     /// Makes file paths absolute.
     pub fn resolve_paths(&mut self, base: &Path) {
         self.mesh.resolve_paths(base);
-        if let RestSpec::File { path } = &mut self.rest {
-            if path.is_relative() {
-                *path = base.join(&*path);
-            }
+        if let RestSpec::File { path } = &mut self.rest
+            && path.is_relative()
+        {
+            *path = base.join(&*path);
         }
     }
 
@@ -162,7 +172,12 @@ impl ShellScene {
         check::positive("material.young", self.material.young)?;
         check::in_half_open("material.poisson", self.material.poisson, 0.0, 0.5)?;
         check::positive("material.density", self.material.density)?;
-        check::in_half_open("material.viscosity", self.material.viscosity, 0.0, f64::INFINITY)?;
+        check::in_half_open(
+            "material.viscosity",
+            self.material.viscosity,
+            0.0,
+            f64::INFINITY,
+        )?;
         match &self.rest {
             RestSpec::Mesh | RestSpec::File { .. } => {}
             RestSpec::UniformGrowth { scale } => check::positive("rest.scale", *scale)?,
@@ -186,6 +201,13 @@ impl ShellScene {
         }
         check::at_least("solve.max_iterations", s.max_iterations, 1)?;
         check::positive("solve.gradient_tolerance", s.gradient_tolerance)?;
+        check::in_half_open(
+            "solve.step_relative_tolerance",
+            s.step_relative_tolerance,
+            0.0,
+            1.0,
+        )?;
+        check::in_half_open("solve.rest_ramp_time", s.rest_ramp_time, 0.0, f64::INFINITY)?;
         if let Some(p) = s.perturbation {
             check::in_half_open("solve.perturbation", p, 0.0, 0.1)?;
         }

@@ -1,4 +1,4 @@
-// Tests of the moisture/heat diffusion (thesis §2.4, eqs. 2.4–2.5).
+//! Tests of the moisture/heat diffusion (thesis §2.4, eqs. 2.4–2.5).
 
 use geom_common::TriMesh;
 use geom_common::generators::{DiagonalPattern, disk, grid, jitter_interior};

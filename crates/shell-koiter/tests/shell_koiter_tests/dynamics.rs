@@ -1,4 +1,4 @@
-// Static equilibria and dynamics of the shell on the didactic cases of
+//! Static equilibria and dynamics of the shell on the didactic cases of
 //! thesis §2.7.1: uniform growth and a prescribed cylinder.
 
 use geom_common::TriMesh;

@@ -1,4 +1,4 @@
-// Rest forms from growth and swelling laws (`shell_koiter::growth`).
+//! Rest forms from growth and swelling laws (`shell_koiter::growth`).
 //!
 //! Tolerances: "exact" cases use inputs that are dyadic rationals, so every
 //! product is exact and the results compare with `==`. Elsewhere a formula is

@@ -1,4 +1,4 @@
-// The Koiter energy: derivatives against finite differences, zero at rest,
+//! The Koiter energy: derivatives against finite differences, zero at rest,
 //! invariance under rigid motions and relabelling, and the mid-edge second
 //! form on cylinders and spheres.
 
