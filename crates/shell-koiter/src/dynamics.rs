@@ -220,7 +220,7 @@ impl ShellSimulation {
                 *xi = self.inertia.target[i];
             }
         }
-        let mut newton = self.options.newton.clone();
+        let mut newton = self.options.newton;
         if self.options.step_relative_tolerance > 0.0 {
             newton.relative_gradient_tolerance = self.options.step_relative_tolerance;
             newton.gradient_scale = self.free_gradient_norm(&x, damping.as_ref());
@@ -239,7 +239,7 @@ impl ShellSimulation {
     pub fn solve_static(&mut self) -> Result<StepReport> {
         self.inertia.inv_dt2 = 0.0;
         let mut x = self.positions.clone();
-        let newton = self.options.newton.clone();
+        let newton = self.options.newton;
         let report = self.minimize(&mut x, None, &newton)?;
         self.positions = x;
         self.velocities.iter_mut().for_each(|v| *v = 0.0);
