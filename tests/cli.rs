@@ -141,9 +141,8 @@ fn run_writes_the_resolved_scene_and_a_report() {
         "--set",
         "material.thickness=2e-3",
     ]);
-    // No solver is built yet: the run fails cleanly, and says so.
-    out.expect_code(1);
-    assert!(out.stderr.contains("not built yet"), "{}", out.stderr);
+    out.expect_code(0);
+    assert!(out.stdout.contains("run finished"), "{}", out.stdout);
 
     let resolved = std::fs::read_to_string(out_dir.join("scene.toml")).expect("scene.toml");
     assert!(
@@ -163,10 +162,16 @@ fn run_writes_the_resolved_scene_and_a_report() {
         &std::fs::read_to_string(out_dir.join("report.json")).expect("report"),
     )
     .expect("report.json is JSON");
-    assert_eq!(report["status"], "failed");
+    assert_eq!(report["status"], "completed");
     assert_eq!(report["kind"], "shell");
     assert_eq!(report["geometry"]["vertices"], 45);
-    assert!(report["error"].as_str().unwrap().contains("not built yet"));
+    assert!(report["error"].is_null());
+    // The rest mesh is its own equilibrium: the symmetry-breaking
+    // perturbation (1e-4 of an edge) relaxes back to zero energy.
+    let last = &report["result"]["solver"]["final"];
+    let energy =
+        last["stretching_energy"].as_f64().unwrap() + last["bending_energy"].as_f64().unwrap();
+    assert!(energy < 1e-15, "{energy:e}");
 
     // The resolved scene is itself a valid scene, runnable from anywhere.
     let out = dreb_in(
@@ -191,8 +196,7 @@ fn run_writes_the_resolved_scene_and_a_report() {
         out_dir.to_str().unwrap(),
         "--force",
     ]);
-    forced.expect_code(1);
-    assert!(forced.stderr.contains("not built yet"), "{}", forced.stderr);
+    forced.expect_code(0);
 }
 
 #[test]

@@ -1,5 +1,6 @@
 //! Runs a `kind = "shell"` scene: builds the rest state, solves statically or
-//! dynamically, writes `final.obj`, and measures the analytic benchmarks of
+//! dynamically, writes `rest.obj`, `rest_forms.json` and `final.obj`, and
+//! measures the analytic benchmarks of
 //! thesis §2.7.1 where the rest state has an exact solution.
 
 use std::path::Path;
@@ -29,6 +30,9 @@ pub fn run(scene: &ShellScene, mesh: TriMesh, out: &Path) -> Result<Value> {
     let n = mesh.num_faces();
     let forms = rest_forms(scene, &mesh)?;
     let flat_rest = forms.b_bar().iter().all(|b| b.iter().all(|&x| x == 0.0));
+    // The rest mesh and forms, so `dreb shell energy` can re-evaluate the run.
+    io::write_mesh(out.join("rest.obj"), &mesh)?;
+    forms.write_json(out.join("rest_forms.json"))?;
     let m = &scene.material;
     let thickness = vec![m.thickness; n];
     let material = vec![StVK::new(m.young, m.poisson); n];
