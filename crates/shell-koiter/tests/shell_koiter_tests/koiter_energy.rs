@@ -300,3 +300,62 @@ fn second_form_of_a_sphere_has_eigenvalue_minus_one_over_r_twice() {
         );
     }
 }
+
+/// Bending energy of the unit square mapped isometrically onto a cylinder
+/// of radius ½ whose axis makes `theta` with the x axis, over the
+/// continuum value (h³/12)(α/2 + β)κ² · area.
+fn cylinder_energy_ratio(pattern: DiagonalPattern, n: usize, theta: f64) -> f64 {
+    let (r, h, material) = (0.5, 0.01, StVK::new(1.0, 0.3));
+    let continuum = h * h * h / 12.0 * (0.5 * material.alpha + material.beta) / (r * r);
+    let mesh = generators::grid(1.0, 1.0, n, n, pattern).unwrap();
+    let rest =
+        ShellRestState::from_rest_mesh(&mesh, MidEdgeNormals::AreaWeighted, h, material).unwrap();
+    let energy = KoiterShell::new(&mesh, rest, MidEdgeNormals::AreaWeighted);
+    let (axis, across) = ((theta.cos(), theta.sin()), (-theta.sin(), theta.cos()));
+    let x: Vec<f64> = mesh
+        .positions()
+        .iter()
+        .flat_map(|p| {
+            let (px, py) = (p.x - 0.5, p.y - 0.5);
+            let u = px * across.0 + py * across.1;
+            let v = px * axis.0 + py * axis.1;
+            let (s, c) = ((u / r).sin(), (u / r).cos());
+            [
+                r * s * across.0 + v * axis.0,
+                r * s * across.1 + v * axis.1,
+                r * (1.0 - c),
+            ]
+        })
+        .collect();
+    energy.energies(&x).1 / continuum
+}
+
+#[test]
+fn averaged_midedge_bending_is_consistent_on_fixed_grids_only() {
+    // Measured ratios at 16/32/64/128 cells per side (area-weighted normals):
+    //   fixed,       θ = 0.3: 0.960 0.981 0.990 0.995 → 1 (boundary layer O(h))
+    //   fixed,       θ = π/4: 0.999 1.000 1.000 1.000
+    //   alternating, θ = 0.3: 1.147 1.177 1.193 1.200 → about 1.21
+    //   alternating, θ = π/4: 1.599 1.625 1.637 1.644 → about 1.67
+    // The checkerboard grids converge to the wrong energy: the averaged
+    // operator is not consistent there, which the director formulations of
+    // Grinspun et al. (2006) fix.
+    use std::f64::consts::FRAC_PI_4;
+    for theta in [0.3, FRAC_PI_4] {
+        let coarse = (cylinder_energy_ratio(DiagonalPattern::Fixed, 32, theta) - 1.0).abs();
+        let fine = (cylinder_energy_ratio(DiagonalPattern::Fixed, 64, theta) - 1.0).abs();
+        assert!(
+            fine < 0.011 && fine <= coarse,
+            "fixed, θ = {theta}: {coarse} {fine}"
+        );
+    }
+    let skew = cylinder_energy_ratio(DiagonalPattern::Alternating, 64, 0.3);
+    assert!((skew - 1.19).abs() < 0.01, "alternating, θ = 0.3: {skew}");
+    let diagonal = cylinder_energy_ratio(DiagonalPattern::Alternating, 64, FRAC_PI_4);
+    assert!(
+        (diagonal - 1.64).abs() < 0.01,
+        "alternating, θ = π/4: {diagonal}"
+    );
+    let jack = cylinder_energy_ratio(DiagonalPattern::UnionJack, 64, FRAC_PI_4);
+    assert!((jack - 1.64).abs() < 0.01, "union jack, θ = π/4: {jack}");
+}
