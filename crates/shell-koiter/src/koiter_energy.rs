@@ -16,7 +16,9 @@ use rayon::prelude::*;
 use crate::fundamental_forms::{
     FIRST_FORM_BASIS, SECOND_FORM_BASIS, first_fundamental_form, matrix, second_form_from_heights,
 };
-use crate::midedge::{MidEdgeNormals, edge_height_derivatives};
+use crate::midedge::{
+    EdgeHeightDerivatives, MidEdgeNormals, edge_height_derivatives, edge_height_gradient,
+};
 use crate::rest_state::ShellRestState;
 
 /// The Koiter energy of a mesh's connectivity with a given rest state.
@@ -226,13 +228,18 @@ impl KoiterShell {
         for e in 0..3 {
             if let Some(slot) = self.opposite_slots[f][e] {
                 let q = local_vertex(x_e, slot as usize);
-                let d = edge_height_derivatives(
-                    &v[e],
-                    &v[(e + 1) % 3],
-                    &v[(e + 2) % 3],
-                    &q,
-                    self.normals,
-                );
+                let (p, a, b) = (&v[e], &v[(e + 1) % 3], &v[(e + 2) % 3]);
+                let d = if hess.is_some() {
+                    edge_height_derivatives(p, a, b, &q, self.normals)
+                } else {
+                    // Gradient assembly needs no second derivatives.
+                    let (value, gradient) = edge_height_gradient(p, a, b, &q, self.normals);
+                    EdgeHeightDerivatives {
+                        value,
+                        gradient,
+                        hessian: SMatrix::zeros(),
+                    }
+                };
                 heights[e] = d.value;
                 slots[e] = [e, (e + 1) % 3, (e + 2) % 3, 3 + e];
                 derivs[e] = Some(d);

@@ -127,6 +127,30 @@ pub fn edge_height_derivatives(
     }
 }
 
+/// The edge height with its gradient only (no Hessian), for gradient
+/// assembly.
+pub fn edge_height_gradient(
+    p: &Vector3<f64>,
+    a: &Vector3<f64>,
+    b: &Vector3<f64>,
+    q: &Vector3<f64>,
+    normals: MidEdgeNormals,
+) -> (f64, SVector<f64, 12>) {
+    match normals {
+        MidEdgeNormals::AreaWeighted => area_weighted_gradient(p, a, b, q),
+        MidEdgeNormals::UnitAverage => {
+            let x = SVector::<f64, 12>::from_column_slice(&pack(p, a, b, q));
+            num_dual::gradient(
+                |xd: SVector<num_dual::DualSVec64<12>, 12>| {
+                    let arr: [num_dual::DualSVec64<12>; 12] = std::array::from_fn(|k| xd[k]);
+                    edge_height_generic(&arr, normals)
+                },
+                &x,
+            )
+        }
+    }
+}
+
 /// Derivatives by second-order forward-mode dual numbers.
 pub fn dual_derivatives(x: &[f64; 12], normals: MidEdgeNormals) -> EdgeHeightDerivatives {
     let x = SVector::<f64, 12>::from_column_slice(x);
@@ -169,6 +193,74 @@ fn add_bilinear(h: &mut SMatrix<f64, 12, 12>, alpha: [f64; 4], beta: [f64; 4], k
     }
 }
 
+/// Slot coefficients (p, a, b, q) of the difference vectors u₁ = a − b,
+/// u₂ = q − b, u₃ = p − a, w₁ = a − p, w₂ = b − p.
+const U1: [f64; 4] = [0.0, 1.0, -1.0, 0.0];
+const U2: [f64; 4] = [0.0, 0.0, -1.0, 1.0];
+const U3: [f64; 4] = [1.0, -1.0, 0.0, 0.0];
+const W1: [f64; 4] = [-1.0, 1.0, 0.0, 0.0];
+const W2: [f64; 4] = [-1.0, 0.0, 1.0, 0.0];
+
+/// First-order pieces of cₑ = T/L shared by the gradient and the Hessian.
+struct FirstOrder {
+    triple: f64,
+    grad_t: SVector<f64, 12>,
+    len: f64,
+    normal: Vector3<f64>,
+    js: SMatrix<f64, 3, 12>,
+    grad_l: SVector<f64, 12>,
+}
+
+fn first_order(
+    p: &Vector3<f64>,
+    a: &Vector3<f64>,
+    b: &Vector3<f64>,
+    q: &Vector3<f64>,
+) -> FirstOrder {
+    let (u1, u2, u3) = (a - b, q - b, p - a);
+    let (w1, w2) = (a - p, b - p);
+    let triple = u3.dot(&u1.cross(&u2));
+    let (g1, g2, g3) = (u2.cross(&u3), u3.cross(&u1), u1.cross(&u2));
+    let mut grad_t = SVector::<f64, 12>::zeros();
+    for s in 0..4 {
+        let g = g1 * U1[s] + g2 * U2[s] + g3 * U3[s];
+        grad_t.fixed_rows_mut::<3>(3 * s).copy_from(&g);
+    }
+    // s = n_f + n_g and its Jacobian: d(u × w) = −[w]× du + [u]× dw.
+    let s_vec = w1.cross(&w2) + u1.cross(&u2);
+    let len = s_vec.norm();
+    let normal = s_vec / len;
+    let mut js = SMatrix::<f64, 3, 12>::zeros();
+    let (sw1, sw2, su1, su2) = (skew(&w1), skew(&w2), skew(&u1), skew(&u2));
+    for slot in 0..4 {
+        let block = -sw2 * W1[slot] + sw1 * W2[slot] - su2 * U1[slot] + su1 * U2[slot];
+        js.fixed_view_mut::<3, 3>(0, 3 * slot).copy_from(&block);
+    }
+    let grad_l = js.transpose() * normal;
+    FirstOrder {
+        triple,
+        grad_t,
+        len,
+        normal,
+        js,
+        grad_l,
+    }
+}
+
+/// Closed-form value and gradient of cₑ = T/L: ∇c = ∇T/L − T∇L/L².
+fn area_weighted_gradient(
+    p: &Vector3<f64>,
+    a: &Vector3<f64>,
+    b: &Vector3<f64>,
+    q: &Vector3<f64>,
+) -> (f64, SVector<f64, 12>) {
+    let f = first_order(p, a, b, q);
+    (
+        f.triple / f.len,
+        f.grad_t / f.len - f.grad_l * (f.triple / (f.len * f.len)),
+    )
+}
+
 /// Closed-form derivatives of cₑ = T/L, L = |s|, s = n_f + n_g.
 ///
 /// With u₁ = a − b, u₂ = q − b, u₃ = p − a (so T = u₃·(u₁ × u₂)) and
@@ -182,53 +274,27 @@ fn area_weighted_derivatives(
     b: &Vector3<f64>,
     q: &Vector3<f64>,
 ) -> EdgeHeightDerivatives {
-    // Slot order p, a, b, q.
-    const U1: [f64; 4] = [0.0, 1.0, -1.0, 0.0];
-    const U2: [f64; 4] = [0.0, 0.0, -1.0, 1.0];
-    const U3: [f64; 4] = [1.0, -1.0, 0.0, 0.0];
-    const W1: [f64; 4] = [-1.0, 1.0, 0.0, 0.0];
-    const W2: [f64; 4] = [-1.0, 0.0, 1.0, 0.0];
+    let f = first_order(p, a, b, q);
     let (u1, u2, u3) = (a - b, q - b, p - a);
-    let (w1, w2) = (a - p, b - p);
-
-    // T and its derivatives.
-    let triple = u3.dot(&u1.cross(&u2));
-    let (g1, g2, g3) = (u2.cross(&u3), u3.cross(&u1), u1.cross(&u2));
-    let mut grad_t = SVector::<f64, 12>::zeros();
-    for s in 0..4 {
-        let g = g1 * U1[s] + g2 * U2[s] + g3 * U3[s];
-        grad_t.fixed_rows_mut::<3>(3 * s).copy_from(&g);
-    }
     let mut hess_t = SMatrix::<f64, 12, 12>::zeros();
     add_bilinear(&mut hess_t, U1, U2, &(-skew(&u3)));
     add_bilinear(&mut hess_t, U1, U3, &skew(&u2));
     add_bilinear(&mut hess_t, U2, U3, &(-skew(&u1)));
-
-    // s = n_f + n_g and its Jacobian: d(u × w) = −[w]× du + [u]× dw.
-    let s_vec = w1.cross(&w2) + u1.cross(&u2);
-    let len = s_vec.norm();
-    let n = s_vec / len;
-    let mut js = SMatrix::<f64, 3, 12>::zeros();
-    let (sw1, sw2, su1, su2) = (skew(&w1), skew(&w2), skew(&u1), skew(&u2));
-    for slot in 0..4 {
-        let block = -sw2 * W1[slot] + sw1 * W2[slot] - su2 * U1[slot] + su1 * U2[slot];
-        js.fixed_view_mut::<3, 3>(0, 3 * slot).copy_from(&block);
-    }
-    let grad_l = js.transpose() * n;
-    let projector = Matrix3::identity() - n * n.transpose();
-    let mut hess_l = js.transpose() * projector * js / len;
+    let projector = Matrix3::identity() - f.normal * f.normal.transpose();
+    let mut hess_l = f.js.transpose() * projector * f.js / f.len;
     // ∇²(m·(u × w)) for fixed m: the bilinear form −duᵀ[m]× dw.
-    let minus_skew_n = -skew(&n);
+    let minus_skew_n = -skew(&f.normal);
     add_bilinear(&mut hess_l, W1, W2, &minus_skew_n);
     add_bilinear(&mut hess_l, U1, U2, &minus_skew_n);
 
-    let value = triple / len;
-    let gradient = grad_t / len - grad_l * (triple / (len * len));
-    let cross_term = grad_t * grad_l.transpose();
+    let (t, len) = (f.triple, f.len);
+    let value = t / len;
+    let gradient = f.grad_t / len - f.grad_l * (t / (len * len));
+    let cross_term = f.grad_t * f.grad_l.transpose();
     let hessian = hess_t / len
         - (cross_term + cross_term.transpose()) / (len * len)
-        - hess_l * (triple / (len * len))
-        + grad_l * grad_l.transpose() * (2.0 * triple / (len * len * len));
+        - hess_l * (t / (len * len))
+        + f.grad_l * f.grad_l.transpose() * (2.0 * t / (len * len * len));
     EdgeHeightDerivatives {
         value,
         gradient,
@@ -254,6 +320,11 @@ mod tests {
         let [p, a, b, q] = sample();
         let closed = area_weighted_derivatives(&p, &a, &b, &q);
         let dual = dual_derivatives(&pack(&p, &a, &b, &q), MidEdgeNormals::AreaWeighted);
+        let (value, gradient) = area_weighted_gradient(&p, &a, &b, &q);
+        assert_eq!((value, gradient), (closed.value, closed.gradient));
+        let (_, dual_gradient) = edge_height_gradient(&p, &a, &b, &q, MidEdgeNormals::UnitAverage);
+        let unit = dual_derivatives(&pack(&p, &a, &b, &q), MidEdgeNormals::UnitAverage);
+        assert!((dual_gradient - unit.gradient).norm() < 1e-14 * unit.gradient.norm());
         assert!((closed.value - dual.value).abs() < 1e-14);
         assert!((closed.gradient - dual.gradient).norm() < 1e-12 * dual.gradient.norm());
         assert!((closed.hessian - dual.hessian).norm() < 1e-11 * dual.hessian.norm());

@@ -89,9 +89,20 @@ pub fn run(scene: &ShellScene, mesh: TriMesh, out: &Path) -> Result<Value> {
                         true,
                     );
                 }
-                let r = sim
-                    .step(time.dt)
-                    .with_context(|| format!("time step {step} (t = {:.6e} s)", sim.time()))?;
+                let r = match sim.step(time.dt) {
+                    Ok(r) => r,
+                    Err(e) => {
+                        // Keep the last good state: a failed step leaves the
+                        // simulation where it was.
+                        let last_good = out.join("last_good.obj");
+                        write_shape(&mesh, sim.positions(), &last_good)?;
+                        return Err(anyhow::Error::new(e).context(format!(
+                            "time step {step} (t = {:.6e} s); the state before it is in {}",
+                            sim.time(),
+                            last_good.display()
+                        )));
+                    }
+                };
                 iterations.push(r.newton.iterations);
                 last = Some(r);
             }
@@ -117,10 +128,7 @@ pub fn run(scene: &ShellScene, mesh: TriMesh, out: &Path) -> Result<Value> {
         }
     };
 
-    let mut deformed = mesh.clone();
-    deformed.set_positions(to_points(sim.positions()))?;
-    let final_obj = out.join("final.obj");
-    io::write_mesh(&final_obj, &deformed)?;
+    let deformed = write_shape(&mesh, sim.positions(), &out.join("final.obj"))?;
     Ok(json!({
         "solver": solver,
         "perturbation": amplitude,
@@ -206,6 +214,14 @@ fn perturbed(mesh: &TriMesh, amplitude: f64, seed: u64) -> Vec<f64> {
         }
     }
     x
+}
+
+/// Writes `mesh` at positions `x` to `path` and returns it.
+fn write_shape(mesh: &TriMesh, x: &[f64], path: &Path) -> Result<TriMesh> {
+    let mut shape = mesh.clone();
+    shape.set_positions(to_points(x))?;
+    io::write_mesh(path, &shape)?;
+    Ok(shape)
 }
 
 fn to_points(x: &[f64]) -> Vec<Vector3<f64>> {
