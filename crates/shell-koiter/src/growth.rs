@@ -52,6 +52,9 @@ use geom_common::TriMesh;
 use nalgebra::{Matrix2, Matrix3x2, Vector2, Vector3};
 use serde::{Deserialize, Serialize};
 
+use crate::checks::{
+    check_len, check_rest_curvature, check_rest_metric, check_thickness, is_symmetric, row_major,
+};
 use crate::error::{Result, ShellError};
 use crate::fundamental_forms::first_fundamental_form;
 use crate::material::StVK;
@@ -65,10 +68,6 @@ use crate::rest_state::{ShellRestState, rest_forms_of};
 /// this tolerance's square (10⁻¹⁸) is far below round-off of the forms; it
 /// only lets meshes whose z went through a file's decimal round trip pass.
 pub const FLATNESS_TOLERANCE: f64 = 1e-9;
-
-/// Relative asymmetry |m₁₂ − m₂₁| / max|mᵢⱼ| accepted in a prescribed form
-/// (the value [`ShellRestState::try_new`] uses).
-const SYMMETRY_TOLERANCE: f64 = 1e-12;
 
 /// A world-space fibre direction is rejected when its projection into a face
 /// is shorter than this fraction of it: the in-plane direction would then be
@@ -91,22 +90,9 @@ impl RestForms {
     /// naming the first bad face.
     pub fn try_new(a_bar: Vec<Matrix2<f64>>, b_bar: Vec<Matrix2<f64>>) -> Result<Self> {
         check_len("b_bar", b_bar.len(), a_bar.len())?;
-        for (face, a) in a_bar.iter().enumerate() {
-            let spd = is_symmetric(a) && a[(0, 0)] > 0.0 && a.determinant() > 0.0;
-            if !spd {
-                return Err(ShellError::RestMetricNotSpd {
-                    face,
-                    a_bar: row_major(a),
-                });
-            }
-        }
-        for (face, b) in b_bar.iter().enumerate() {
-            if !is_symmetric(b) {
-                return Err(ShellError::RestCurvatureInvalid {
-                    face,
-                    b_bar: row_major(b),
-                });
-            }
+        for (face, (a, b)) in a_bar.iter().zip(&b_bar).enumerate() {
+            check_rest_metric(face, a)?;
+            check_rest_curvature(face, b)?;
         }
         Ok(Self { a_bar, b_bar })
     }
@@ -720,27 +706,7 @@ fn swelling_factor(m: f64, mu: f64, face: usize, factor_name: &'static str) -> R
 fn check_inputs(moisture: &FaceMoisture, thickness: &[f64], num_faces: usize) -> Result<()> {
     check_len("moisture", moisture.num_faces(), num_faces)?;
     check_len("thickness", thickness.len(), num_faces)?;
-    match thickness.iter().position(|h| !(h.is_finite() && *h > 0.0)) {
-        Some(face) => Err(ShellError::InvalidValue {
-            name: "thickness".into(),
-            index: face,
-            value: thickness[face],
-            reason: "must be finite and > 0",
-        }),
-        None => Ok(()),
-    }
-}
-
-fn check_len(name: &str, len: usize, expected: usize) -> Result<()> {
-    if len == expected {
-        Ok(())
-    } else {
-        Err(ShellError::FieldLength {
-            name: name.into(),
-            len,
-            expected,
-        })
-    }
+    check_thickness(thickness)
 }
 
 fn check_finite(name: &str, values: &[f64]) -> Result<()> {
@@ -787,16 +753,7 @@ fn checked_field(name: &str, face: usize, m: Matrix2<f64>) -> Result<Matrix2<f64
     }
 }
 
-fn is_symmetric(m: &Matrix2<f64>) -> bool {
-    m.iter().all(|x| x.is_finite())
-        && (m[(0, 1)] - m[(1, 0)]).abs() <= SYMMETRY_TOLERANCE * m.abs().max()
-}
-
 fn symmetrised(m: Matrix2<f64>) -> Matrix2<f64> {
     let off = 0.5 * (m[(0, 1)] + m[(1, 0)]);
     Matrix2::new(m[(0, 0)], off, off, m[(1, 1)])
-}
-
-fn row_major(m: &Matrix2<f64>) -> [f64; 4] {
-    [m[(0, 0)], m[(0, 1)], m[(1, 0)], m[(1, 1)]]
 }

@@ -33,6 +33,7 @@
 //!   discrete shape operators on general meshes*, Eurographics 2006.
 #![warn(missing_docs, rustdoc::broken_intra_doc_links)]
 
+mod checks;
 pub mod diffusion;
 pub mod dynamics;
 pub mod error;

@@ -9,6 +9,7 @@
 use geom_common::TriMesh;
 use nalgebra::{Matrix2, Vector3};
 
+use crate::checks::{check_len, check_rest_curvature, check_rest_metric, check_thickness};
 use crate::error::{Result, ShellError};
 use crate::fundamental_forms::{first_fundamental_form, second_fundamental_form};
 use crate::material::StVK;
@@ -24,9 +25,6 @@ pub struct ShellRestState {
     material: Vec<StVK>,
 }
 
-/// Relative tolerance for the symmetry of a prescribed form.
-const SYMMETRY_TOLERANCE: f64 = 1e-12;
-
 impl ShellRestState {
     /// A rest state from per-face forms, thicknesses and materials.
     ///
@@ -40,53 +38,18 @@ impl ShellRestState {
         material: Vec<StVK>,
     ) -> Result<Self> {
         let n = a_bar.len();
-        for (name, len) in [
-            ("b_bar", b_bar.len()),
-            ("thickness", thickness.len()),
-            ("material", material.len()),
-        ] {
-            if len != n {
-                return Err(ShellError::FieldLength {
-                    name: name.into(),
-                    len,
-                    expected: n,
-                });
-            }
+        check_len("b_bar", b_bar.len(), n)?;
+        check_len("thickness", thickness.len(), n)?;
+        check_len("material", material.len(), n)?;
+        for (face, (a, b)) in a_bar.iter().zip(&b_bar).enumerate() {
+            check_rest_metric(face, a)?;
+            check_rest_curvature(face, b)?;
         }
-        let mut a_bar_inv = Vec::with_capacity(n);
-        for (face, a) in a_bar.iter().enumerate() {
-            let asym = (a[(0, 1)] - a[(1, 0)]).abs();
-            let spd = a.iter().all(|x| x.is_finite())
-                && asym <= SYMMETRY_TOLERANCE * a.abs().max()
-                && a[(0, 0)] > 0.0
-                && a.determinant() > 0.0;
-            if !spd {
-                return Err(ShellError::RestMetricNotSpd {
-                    face,
-                    a_bar: [a[(0, 0)], a[(0, 1)], a[(1, 0)], a[(1, 1)]],
-                });
-            }
-            a_bar_inv.push(a.try_inverse().expect("positive determinant"));
-        }
-        for (face, b) in b_bar.iter().enumerate() {
-            let asym = (b[(0, 1)] - b[(1, 0)]).abs();
-            if !b.iter().all(|x| x.is_finite()) || asym > SYMMETRY_TOLERANCE * b.abs().max() {
-                return Err(ShellError::RestCurvatureInvalid {
-                    face,
-                    b_bar: [b[(0, 0)], b[(0, 1)], b[(1, 0)], b[(1, 1)]],
-                });
-            }
-        }
-        for (face, &h) in thickness.iter().enumerate() {
-            if !(h.is_finite() && h > 0.0) {
-                return Err(ShellError::InvalidValue {
-                    name: "thickness".into(),
-                    index: face,
-                    value: h,
-                    reason: "must be finite and > 0",
-                });
-            }
-        }
+        check_thickness(&thickness)?;
+        let a_bar_inv = a_bar
+            .iter()
+            .map(|a| a.try_inverse().expect("positive determinant"))
+            .collect();
         for (face, m) in material.iter().enumerate() {
             if !(m.alpha.is_finite() && m.alpha >= 0.0 && m.beta.is_finite() && m.beta > 0.0) {
                 return Err(ShellError::InvalidValue {

@@ -40,6 +40,7 @@ use geom_common::assembly::{Assembler, HessianPattern, PsdProjection};
 use geom_common::linear_solver::SparseCholesky;
 use nalgebra::{Matrix2, Vector3};
 
+use crate::checks::{check_len, check_rest_metric};
 use crate::error::{Result, ShellError};
 use crate::rest_state::ShellRestState;
 use element::{ElementMatrices, FaceGeometry, Kind};
@@ -47,9 +48,6 @@ use sources::SourceContext;
 pub use sources::{
     Exchange, Flux, HeatFeed, HeatShape, HeatSource, Region, Side, Source, TimeWindow,
 };
-
-/// Relative tolerance for the symmetry of a prescribed ā.
-const SYMMETRY_TOLERANCE: f64 = 1e-12;
 
 /// Per-face means of the vertex values, m_f^± = (m^±ᵢ + m^±ⱼ + m^±ₖ) / 3:
 /// the per-face moisture the swelling rest states of thesis §2.3 take.
@@ -430,18 +428,6 @@ impl Diffusion {
     }
 }
 
-fn check_len(name: &str, len: usize, expected: usize) -> Result<()> {
-    if len == expected {
-        Ok(())
-    } else {
-        Err(ShellError::FieldLength {
-            name: name.into(),
-            len,
-            expected,
-        })
-    }
-}
-
 /// Validates per-face ā and h and computes the element geometry.
 fn face_geometry(
     a_bar: &[Matrix2<f64>],
@@ -455,17 +441,7 @@ fn face_geometry(
         .zip(thickness)
         .enumerate()
         .map(|(face, (a, &h))| {
-            let asym = (a[(0, 1)] - a[(1, 0)]).abs();
-            let spd = a.iter().all(|x| x.is_finite())
-                && asym <= SYMMETRY_TOLERANCE * a.abs().max()
-                && a[(0, 0)] > 0.0
-                && a.determinant() > 0.0;
-            if !spd {
-                return Err(ShellError::RestMetricNotSpd {
-                    face,
-                    a_bar: [a[(0, 0)], a[(0, 1)], a[(1, 0)], a[(1, 1)]],
-                });
-            }
+            check_rest_metric(face, a)?;
             if !(h.is_finite() && h > 0.0) {
                 return Err(ShellError::InvalidValue {
                     name: "thickness".into(),
