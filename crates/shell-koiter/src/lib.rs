@@ -15,6 +15,7 @@
 //! - [`growth`]: rest forms ā, b̄ from growth and swelling laws and JSON files.
 //! - [`dynamics`]: lumped masses, implicit Euler with Kelvin–Voigt damping,
 //!   static equilibrium, pinned vertices.
+//! - [`environment`]: diffusion coupled to the rest state and the mechanics.
 //! - [`koiter_energy`]: [`KoiterShell`], the elastic energy as an
 //!   [`geom_common::assembly::ElementEnergy`].
 //! - [`diffusion`]: moisture or heat diffusion through the thickness and along
@@ -36,6 +37,7 @@
 mod checks;
 pub mod diffusion;
 pub mod dynamics;
+pub mod environment;
 pub mod error;
 pub mod fundamental_forms;
 pub mod growth;

@@ -1,4 +1,5 @@
 mod diffusion;
 mod dynamics;
+mod environment;
 mod growth;
 mod koiter_energy;
