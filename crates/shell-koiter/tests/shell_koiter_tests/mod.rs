@@ -1,3 +1,4 @@
+mod determinism;
 mod diffusion;
 mod dynamics;
 mod environment;
