@@ -95,6 +95,15 @@ fn out_of_range_values_name_the_key_path() {
 }
 
 #[test]
+fn pins_must_name_existing_vertices() {
+    let err = rejected("pin_out_of_range.toml", &[]);
+    assert!(
+        err.contains("`pins.vertices` names vertex 45, but the mesh has 45 vertices"),
+        "{err}"
+    );
+}
+
+#[test]
 fn unknown_keys_are_rejected_with_their_path() {
     let err = rejected("unknown_key.toml", &[]);
     assert!(

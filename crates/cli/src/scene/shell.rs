@@ -221,8 +221,20 @@ impl ShellScene {
         Ok(())
     }
 
-    /// Loads the rest mesh.
+    /// Loads the rest mesh and checks the keys that refer to it.
     pub fn load_geometry(&self) -> Result<Geometry> {
-        Ok(Geometry::Mesh(Box::new(self.mesh.load()?)))
+        let mesh = self.mesh.load()?;
+        if let Some(&v) = self
+            .pins
+            .vertices
+            .iter()
+            .find(|&&v| v >= mesh.num_vertices())
+        {
+            bail!(
+                "key `pins.vertices` names vertex {v}, but the mesh has {} vertices",
+                mesh.num_vertices()
+            );
+        }
+        Ok(Geometry::Mesh(Box::new(mesh)))
     }
 }
