@@ -110,6 +110,15 @@ impl ShellSimulation {
         options: ShellOptions,
     ) -> Result<Self> {
         let n = mesh.num_vertices();
+        if elastic.normals().is_none() {
+            // The director angles would need zero-mass DOFs in the step
+            // solves and in the damping forms; not built yet.
+            return Err(ShellError::InvalidParameter {
+                name: "shape_operator".into(),
+                value: 0.0,
+                reason: "dynamics supports the averaged mid-edge operator only",
+            });
+        }
         if initial.len() != 3 * n {
             return Err(ShellError::FieldLength {
                 name: "initial positions".into(),
@@ -314,7 +323,7 @@ impl ShellSimulation {
             .collect();
         current.set_positions(positions)?;
         let (a_prev, b_prev): (Vec<Matrix2<f64>>, Vec<Matrix2<f64>>) =
-            rest_forms_of(&current, self.elastic.normals());
+            rest_forms_of(&current, self.normals());
         let rest = self.elastic.rest_state();
         let material: Vec<StVK> = (0..rest.num_faces())
             .map(|f| {
@@ -329,11 +338,14 @@ impl ShellSimulation {
             .collect();
         let thickness = (0..rest.num_faces()).map(|f| rest.thickness(f)).collect();
         let state = ShellRestState::try_new(a_prev, b_prev, thickness, material)?;
-        Ok(Some(KoiterShell::new(
-            &self.mesh,
-            state,
-            self.elastic.normals(),
-        )))
+        Ok(Some(KoiterShell::new(&self.mesh, state, self.normals())))
+    }
+
+    /// The mid-edge normals of the averaged operator (checked in `try_new`).
+    fn normals(&self) -> crate::midedge::MidEdgeNormals {
+        self.elastic
+            .normals()
+            .expect("ShellSimulation holds an averaged mid-edge shell")
     }
 }
 

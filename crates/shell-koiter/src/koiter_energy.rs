@@ -1,34 +1,93 @@
 //! The discrete Koiter elastic energy (thesis §2.3, "Elastic Energy"):
 //!
-//! E = Σ_f (√det ā_f / 2) [ (h/4) ‖ā⁻¹a − I‖²_SV + (h³/12) ‖ā⁻¹(b − b̄)‖²_SV ].
+//! E = Σ_f (√det ā_f / 2) [ (h/4) ‖ā⁻¹a − I‖²_SV + (h³/12) ‖ā⁻¹(b − b̄)‖²_SV ],
+//!
+//! with b from one of the [`ShapeOperator`]s: the averaged mid-edge operator
+//! ([`crate::midedge`]) or a mid-edge operator with one director angle per
+//! edge ([`crate::midedge_director`]).
+//!
+//! ## Global DOF layout
+//! `3·|V|` vertex coordinates `[x₀, y₀, z₀, x₁, …]`, then, for the director
+//! operators only, one angle θₑ per edge in the order of
+//! `mesh.topology().edges()` (DOF `3·|V| + e`). [`KoiterShell::num_dofs`]
+//! gives the length; [`KoiterShell::initial_dofs`] appends zero angles.
 //!
 //! ## Element layout
 //! Element f is face f = (v₀, v₁, v₂) with its stencil: local DOFs are the
 //! coordinates of v₀, v₁, v₂, then of the opposite vertex across each
-//! *interior* edge, in edge order (edge e is opposite vₑ); boundary edges
-//! contribute no DOFs, so a face has 9 to 18 local DOFs.
+//! *interior* edge, in edge order (edge e is opposite vₑ), then (director
+//! operators) the angles θ₀, θ₁, θ₂ of the face's three edges. Boundary edges
+//! contribute no opposite vertex, so a face has 9 to 18 local DOFs with the
+//! averaged operator and 12 to 21 with a director operator.
 
 use geom_common::TriMesh;
-use geom_common::assembly::ElementEnergy;
+use geom_common::assembly::{ElementEnergy, HessianPattern, PsdProjection};
+use geom_common::newton::{EnergyObjective, Newton, NewtonOptions, NewtonReport};
 use nalgebra::{DMatrixViewMut, Matrix2, SMatrix, SVector, Vector3};
 use rayon::prelude::*;
 
+use crate::error::{Result, ShellError};
 use crate::fundamental_forms::{
     FIRST_FORM_BASIS, SECOND_FORM_BASIS, first_fundamental_form, matrix, second_form_from_heights,
 };
 use crate::midedge::{
-    EdgeHeightDerivatives, MidEdgeNormals, edge_height_derivatives, edge_height_gradient,
+    EdgeHeightDerivatives, MidEdgeNormals, edge_height_derivatives, edge_height_generic,
+    edge_height_gradient,
+};
+use crate::midedge_director::{
+    DirectorEdge, DirectorVariant, altitude_generic, director_edge_height,
+    director_edge_height_derivatives, edge_sign, half_dihedral_generic,
 };
 use crate::rest_state::ShellRestState;
+
+/// How the second fundamental form b of a face is discretised.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Deserialize, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ShapeOperator {
+    /// Mid-edge normals fixed to an average of the two face normals
+    /// (thesis §2.3): no extra DOFs; not consistent on checkerboard grids.
+    AveragedMidEdge(MidEdgeNormals),
+    /// One director angle per edge, edge heights −hₑ tan ψ.
+    MidEdgeTan,
+    /// One director angle per edge, edge heights −hₑ sin ψ.
+    MidEdgeSin,
+}
+
+impl ShapeOperator {
+    /// The director variant, if the operator has per-edge angles.
+    pub fn director(self) -> Option<DirectorVariant> {
+        match self {
+            Self::AveragedMidEdge(_) => None,
+            Self::MidEdgeTan => Some(DirectorVariant::Tan),
+            Self::MidEdgeSin => Some(DirectorVariant::Sin),
+        }
+    }
+
+    /// Extra DOFs per edge (libshell's `numExtraDOFs`): 0 or 1.
+    pub fn extra_dofs_per_edge(self) -> usize {
+        usize::from(self.director().is_some())
+    }
+}
+
+/// Size of the full-stencil element layout: six vertices, three angles.
+const FULL: usize = 21;
+/// Offset of the angles in the full-stencil layout.
+const ANGLES: usize = 18;
 
 /// The Koiter energy of a mesh's connectivity with a given rest state.
 #[derive(Debug, Clone)]
 pub struct KoiterShell {
     rest: ShellRestState,
-    normals: MidEdgeNormals,
+    operator: ShapeOperator,
+    num_vertices: usize,
+    num_edges: usize,
     /// Per face: which local vertex slot (3, 4, 5) holds the opposite vertex
     /// of each edge, or `None` on the boundary.
     opposite_slots: Vec<[Option<u8>; 3]>,
+    /// Per face: global edge indices of its three edges.
+    face_edges: Vec<[usize; 3]>,
+    /// Per face: σ_{f,e} = ±1, the orientation of each edge in the face.
+    edge_signs: Vec<[f64; 3]>,
     dof_offsets: Vec<usize>,
     dofs: Vec<usize>,
 }
@@ -41,22 +100,57 @@ struct FaceTerms<'a> {
     bend_scale: f64,
 }
 
+/// One edge height with derivatives in the layout `[p, a, b, q, θₑ]`.
+struct EdgeTerm {
+    value: f64,
+    gradient: SVector<f64, 13>,
+    hessian: SMatrix<f64, 13, 13>,
+}
+
+/// Full-stencil index of entry `k` of edge `e`'s `[p, a, b, q, θₑ]` layout.
+fn full_index(e: usize, k: usize) -> usize {
+    if k == 12 {
+        return ANGLES + e;
+    }
+    let slot = [e, (e + 1) % 3, (e + 2) % 3, 3 + e][k / 3];
+    3 * slot + k % 3
+}
+
 impl KoiterShell {
     /// The energy on `mesh`'s connectivity with rest state `rest` (one entry
-    /// per face) and the chosen mid-edge normals.
+    /// per face) and the averaged mid-edge operator with `normals`.
     #[track_caller]
     pub fn new(mesh: &TriMesh, rest: ShellRestState, normals: MidEdgeNormals) -> Self {
+        Self::with_shape_operator(mesh, rest, ShapeOperator::AveragedMidEdge(normals))
+    }
+
+    /// The energy on `mesh`'s connectivity with rest state `rest` and any
+    /// shape operator.
+    #[track_caller]
+    pub fn with_shape_operator(
+        mesh: &TriMesh,
+        rest: ShellRestState,
+        operator: ShapeOperator,
+    ) -> Self {
         assert_eq!(
             rest.num_faces(),
             mesh.num_faces(),
             "one rest state entry per face"
         );
-        let opposite = mesh.topology().opposite_vertices();
+        let topology = mesh.topology();
+        let angle_base = 3 * mesh.num_vertices();
+        let director = operator.director().is_some();
         let mut opposite_slots = Vec::with_capacity(mesh.num_faces());
+        let mut edge_signs = Vec::with_capacity(mesh.num_faces());
         let mut dof_offsets = Vec::with_capacity(mesh.num_faces() + 1);
-        let mut dofs = Vec::with_capacity(18 * mesh.num_faces());
+        let mut dofs = Vec::with_capacity(21 * mesh.num_faces());
         dof_offsets.push(0);
-        for (face, opp) in mesh.faces().iter().zip(opposite) {
+        for ((face, opp), edges) in mesh
+            .faces()
+            .iter()
+            .zip(topology.opposite_vertices())
+            .zip(topology.face_edges())
+        {
             for &v in face {
                 dofs.extend([3 * v, 3 * v + 1, 3 * v + 2]);
             }
@@ -69,13 +163,23 @@ impl KoiterShell {
                     next += 1;
                 }
             }
+            if director {
+                dofs.extend(edges.map(|edge| angle_base + edge));
+            }
             opposite_slots.push(slots);
+            edge_signs.push(std::array::from_fn(|e| {
+                edge_sign(face[(e + 1) % 3], face[(e + 2) % 3])
+            }));
             dof_offsets.push(dofs.len());
         }
         Self {
             rest,
-            normals,
+            operator,
+            num_vertices: mesh.num_vertices(),
+            num_edges: topology.edges().len(),
             opposite_slots,
+            face_edges: topology.face_edges().to_vec(),
+            edge_signs,
             dof_offsets,
             dofs,
         }
@@ -93,9 +197,35 @@ impl KoiterShell {
         self.rest = rest;
     }
 
-    /// The mid-edge normal variant in use.
-    pub fn normals(&self) -> MidEdgeNormals {
-        self.normals
+    /// The shape operator in use.
+    pub fn shape_operator(&self) -> ShapeOperator {
+        self.operator
+    }
+
+    /// The mid-edge normal variant of the averaged operator (`None` for a
+    /// director operator).
+    pub fn normals(&self) -> Option<MidEdgeNormals> {
+        match self.operator {
+            ShapeOperator::AveragedMidEdge(normals) => Some(normals),
+            _ => None,
+        }
+    }
+
+    /// Length of the global DOF vector: 3·|V| plus one angle per edge for a
+    /// director operator.
+    pub fn num_dofs(&self) -> usize {
+        3 * self.num_vertices + self.operator.extra_dofs_per_edge() * self.num_edges
+    }
+
+    /// The global DOF vector for vertex coordinates `positions` (3·|V|,
+    /// flat): the positions followed by zero angles (every director bisects
+    /// its two face normals) for a director operator.
+    #[track_caller]
+    pub fn initial_dofs(&self, positions: &[f64]) -> Vec<f64> {
+        assert_eq!(positions.len(), 3 * self.num_vertices);
+        let mut x = positions.to_vec();
+        x.resize(self.num_dofs(), 0.0);
+        x
     }
 
     fn terms(&self, f: usize) -> FaceTerms<'_> {
@@ -109,37 +239,141 @@ impl KoiterShell {
         }
     }
 
+    /// Maps a full-stencil index (0–20) to its position in the compact local
+    /// layout of face `f`, or `None` for an absent opposite vertex or angle.
+    fn compact_index(&self, f: usize, full: usize) -> Option<usize> {
+        let slots = &self.opposite_slots[f];
+        match full {
+            0..9 => Some(full),
+            9..ANGLES => slots[full / 3 - 3].map(|s| 3 * usize::from(s) + full % 3),
+            _ => self.operator.director().map(|_| {
+                let interior = slots.iter().filter(|s| s.is_some()).count();
+                3 * (3 + interior) + full - ANGLES
+            }),
+        }
+    }
+
+    /// The compact local DOFs of face `f` spread to the full-stencil layout
+    /// (absent entries zero).
+    fn expand(&self, f: usize, x_e: &[f64]) -> [f64; FULL] {
+        std::array::from_fn(|i| self.compact_index(f, i).map_or(0.0, |c| x_e[c]))
+    }
+
+    /// The hinge `[p, a, b, q]` of edge `e` from the full-stencil DOFs (q is
+    /// zero on the boundary).
+    fn hinge(xf: &[f64; FULL], e: usize) -> [f64; 12] {
+        std::array::from_fn(|k| xf[full_index(e, k)])
+    }
+
+    /// The three edge heights of face `f` at full-stencil DOFs `xf`.
+    fn heights(&self, f: usize, xf: &[f64; FULL]) -> [f64; 3] {
+        std::array::from_fn(|e| {
+            let interior = self.opposite_slots[f][e].is_some();
+            let hinge = Self::hinge(xf, e);
+            match self.operator {
+                ShapeOperator::AveragedMidEdge(normals) => {
+                    if interior {
+                        edge_height_generic(&hinge, normals)
+                    } else {
+                        0.0
+                    }
+                }
+                _ => director_edge_height(
+                    self.director_edge(f, e, &hinge, xf),
+                    self.operator.director().expect("director operator"),
+                ),
+            }
+        })
+    }
+
+    fn director_edge<'a>(
+        &self,
+        f: usize,
+        e: usize,
+        hinge: &'a [f64; 12],
+        xf: &[f64; FULL],
+    ) -> DirectorEdge<'a> {
+        DirectorEdge {
+            x: hinge,
+            theta: xf[ANGLES + e],
+            sign: self.edge_signs[f][e],
+            interior: self.opposite_slots[f][e].is_some(),
+        }
+    }
+
+    /// The edge heights of face `f` with derivatives (`None` where a height
+    /// is identically zero: boundary edges of the averaged operator).
+    fn edge_terms(&self, f: usize, xf: &[f64; FULL], with_hessian: bool) -> [Option<EdgeTerm>; 3] {
+        std::array::from_fn(|e| {
+            let hinge = Self::hinge(xf, e);
+            match self.operator {
+                ShapeOperator::AveragedMidEdge(normals) => {
+                    self.opposite_slots[f][e]?;
+                    let v =
+                        |k: usize| Vector3::new(hinge[3 * k], hinge[3 * k + 1], hinge[3 * k + 2]);
+                    let (p, a, b, q) = (v(0), v(1), v(2), v(3));
+                    let d = if with_hessian {
+                        edge_height_derivatives(&p, &a, &b, &q, normals)
+                    } else {
+                        // Gradient assembly needs no second derivatives.
+                        let (value, gradient) = edge_height_gradient(&p, &a, &b, &q, normals);
+                        EdgeHeightDerivatives {
+                            value,
+                            gradient,
+                            hessian: SMatrix::zeros(),
+                        }
+                    };
+                    let mut gradient = SVector::<f64, 13>::zeros();
+                    gradient.fixed_rows_mut::<12>(0).copy_from(&d.gradient);
+                    let mut hessian = SMatrix::<f64, 13, 13>::zeros();
+                    hessian.fixed_view_mut::<12, 12>(0, 0).copy_from(&d.hessian);
+                    Some(EdgeTerm {
+                        value: d.value,
+                        gradient,
+                        hessian,
+                    })
+                }
+                _ => {
+                    let d = director_edge_height_derivatives(
+                        self.director_edge(f, e, &hinge, xf),
+                        self.operator.director().expect("director operator"),
+                        with_hessian,
+                    );
+                    Some(EdgeTerm {
+                        value: d.value,
+                        gradient: d.gradient,
+                        hessian: d.hessian,
+                    })
+                }
+            }
+        })
+    }
+
     /// Stretching and bending energy of face `f` at local DOFs `x_e`.
     pub fn element_parts(&self, f: usize, x_e: &[f64]) -> (f64, f64) {
         let t = self.terms(f);
         let mat = self.rest.material(f);
-        let v = vertex(x_e, 0..3);
-        let heights: [f64; 3] = std::array::from_fn(|e| match self.opposite_slots[f][e] {
-            Some(slot) => crate::midedge::edge_height(
-                &v[e],
-                &v[(e + 1) % 3],
-                &v[(e + 2) % 3],
-                &local_vertex(x_e, slot as usize),
-                self.normals,
-            ),
-            None => 0.0,
-        });
+        let xf = self.expand(f, x_e);
+        let v = vertex(&xf, 0..3);
         let a = first_fundamental_form(&v);
-        let b = second_form_from_heights(&heights);
+        let b = second_form_from_heights(&self.heights(f, &xf));
         (
             t.stretch_scale * mat.norm_sq(t.a_bar_inv, &(a - self.rest.a_bar(f))),
             t.bend_scale * mat.norm_sq(t.a_bar_inv, &(b - t.b_bar)),
         )
     }
 
-    /// Total stretching and bending energy at positions `x` (flat, all
-    /// vertices). Faces are evaluated in parallel and summed in face order,
-    /// so the result does not depend on the thread count.
+    /// Total stretching and bending energy at the global DOFs `x` (positions,
+    /// then angles for a director operator). Faces are evaluated in parallel
+    /// and summed in face order, so the result does not depend on the thread
+    /// count.
+    #[track_caller]
     pub fn energies(&self, x: &[f64]) -> (f64, f64) {
+        assert_eq!(x.len(), self.num_dofs(), "global DOF vector length");
         let parts: Vec<(f64, f64)> = (0..self.num_elements())
             .into_par_iter()
             .map(|f| {
-                let mut x_e = [0.0; 18];
+                let mut x_e = [0.0; FULL];
                 let dofs = self.element_dofs(f);
                 for (slot, &d) in x_e.iter_mut().zip(dofs) {
                     *slot = x[d];
@@ -152,18 +386,19 @@ impl KoiterShell {
             .fold((0.0, 0.0), |(s, b), (ds, db)| (s + ds, b + db))
     }
 
-    /// Gradient and (optionally) Hessian of face `f` into 18-sized buffers in
-    /// the full-stencil layout (slots of absent opposite vertices stay zero).
+    /// Gradient and (optionally) Hessian of face `f` into 21-sized buffers in
+    /// the full-stencil layout (entries of absent DOFs stay zero).
     fn element_derivatives(
         &self,
         f: usize,
         x_e: &[f64],
-        grad: &mut SVector<f64, 18>,
-        hess: Option<&mut SMatrix<f64, 18, 18>>,
+        grad: &mut SVector<f64, FULL>,
+        hess: Option<&mut SMatrix<f64, FULL, FULL>>,
     ) {
         let t = self.terms(f);
         let mat = self.rest.material(f);
-        let v = vertex(x_e, 0..3);
+        let xf = self.expand(f, x_e);
+        let v = vertex(&xf, 0..3);
         let a_bar = self.rest.a_bar(f);
         let mut hess = hess;
 
@@ -221,66 +456,45 @@ impl KoiterShell {
             }
         }
 
-        // Bending: intermediates are the edge heights cₑ.
-        let mut heights = [0.0; 3];
-        let mut derivs = [None, None, None];
-        let mut slots = [[0usize; 4]; 3];
-        for e in 0..3 {
-            if let Some(slot) = self.opposite_slots[f][e] {
-                let q = local_vertex(x_e, slot as usize);
-                let (p, a, b) = (&v[e], &v[(e + 1) % 3], &v[(e + 2) % 3]);
-                let d = if hess.is_some() {
-                    edge_height_derivatives(p, a, b, &q, self.normals)
-                } else {
-                    // Gradient assembly needs no second derivatives.
-                    let (value, gradient) = edge_height_gradient(p, a, b, &q, self.normals);
-                    EdgeHeightDerivatives {
-                        value,
-                        gradient,
-                        hessian: SMatrix::zeros(),
-                    }
-                };
-                heights[e] = d.value;
-                slots[e] = [e, (e + 1) % 3, (e + 2) % 3, 3 + e];
-                derivs[e] = Some(d);
-            }
-        }
+        // Bending: intermediates are the edge heights cₑ, each a function of
+        // its `[p, a, b, q, θₑ]`.
+        let terms = self.edge_terms(f, &xf, hess.is_some());
+        let heights: [f64; 3] = std::array::from_fn(|e| terms[e].as_ref().map_or(0.0, |d| d.value));
         let b = second_form_from_heights(&heights);
         let moment = mat.norm_sq_gradient(t.a_bar_inv, &(b - t.b_bar));
         let dwb: [f64; 3] =
             std::array::from_fn(|e| moment.component_mul(&matrix(&SECOND_FORM_BASIS[e])).sum());
-        for e in 0..3 {
-            let Some(d) = &derivs[e] else { continue };
-            for (k, &s) in slots[e].iter().enumerate() {
-                let mut g = grad.fixed_rows_mut::<3>(3 * s);
-                g += d.gradient.fixed_rows::<3>(3 * k) * (t.bend_scale * dwb[e]);
+        for (e, term) in terms.iter().enumerate() {
+            let Some(d) = term else { continue };
+            for k in 0..13 {
+                grad[full_index(e, k)] += d.gradient[k] * (t.bend_scale * dwb[e]);
             }
         }
         if let Some(h) = hess {
-            for e in 0..3 {
-                let Some(de) = &derivs[e] else { continue };
-                for g in 0..3 {
-                    let Some(dg) = &derivs[g] else { continue };
+            for (e, term_e) in terms.iter().enumerate() {
+                let Some(de) = term_e else { continue };
+                for (g, term_g) in terms.iter().enumerate() {
+                    let Some(dg) = term_g else { continue };
                     let w = t.bend_scale
                         * mat.norm_sq_second(
                             t.a_bar_inv,
                             &matrix(&SECOND_FORM_BASIS[e]),
                             &matrix(&SECOND_FORM_BASIS[g]),
                         );
-                    for (k, &s) in slots[e].iter().enumerate() {
-                        for (l, &r) in slots[g].iter().enumerate() {
-                            let mut block = h.fixed_view_mut::<3, 3>(3 * s, 3 * r);
-                            block += de.gradient.fixed_rows::<3>(3 * k)
-                                * dg.gradient.fixed_rows::<3>(3 * l).transpose()
-                                * w;
+                    for k in 0..13 {
+                        let wk = w * de.gradient[k];
+                        if wk == 0.0 {
+                            continue;
+                        }
+                        for l in 0..13 {
+                            h[(full_index(e, k), full_index(g, l))] += wk * dg.gradient[l];
                         }
                     }
                 }
                 let w = t.bend_scale * dwb[e];
-                for (k, &s) in slots[e].iter().enumerate() {
-                    for (l, &r) in slots[e].iter().enumerate() {
-                        let mut block = h.fixed_view_mut::<3, 3>(3 * s, 3 * r);
-                        block += de.hessian.fixed_view::<3, 3>(3 * k, 3 * l) * w;
+                for k in 0..13 {
+                    for l in 0..13 {
+                        h[(full_index(e, k), full_index(e, l))] += w * de.hessian[(k, l)];
                     }
                 }
             }
@@ -290,13 +504,11 @@ impl KoiterShell {
     /// Adds the gradient of face `f` at local DOFs `x_e` to `grad` (compact
     /// layout).
     pub fn add_element_gradient(&self, f: usize, x_e: &[f64], grad: &mut [f64]) {
-        let mut full = SVector::<f64, 18>::zeros();
+        let mut full = SVector::<f64, FULL>::zeros();
         self.element_derivatives(f, x_e, &mut full, None);
-        for slot in 0..6 {
-            if let Some(c) = self.compact_slot(f, slot) {
-                for d in 0..3 {
-                    grad[3 * c + d] += full[3 * slot + d];
-                }
+        for (i, g) in full.iter().enumerate() {
+            if let Some(c) = self.compact_index(f, i) {
+                grad[c] += g;
             }
         }
     }
@@ -304,30 +516,155 @@ impl KoiterShell {
     /// Adds the Hessian of face `f` at local DOFs `x_e` to `hess` (compact
     /// layout).
     pub fn add_element_hessian(&self, f: usize, x_e: &[f64], hess: &mut DMatrixViewMut<'_, f64>) {
-        let mut grad = SVector::<f64, 18>::zeros();
-        let mut full = SMatrix::<f64, 18, 18>::zeros();
+        let mut grad = SVector::<f64, FULL>::zeros();
+        let mut full = SMatrix::<f64, FULL, FULL>::zeros();
         self.element_derivatives(f, x_e, &mut grad, Some(&mut full));
-        for s in 0..6 {
-            let Some(cs) = self.compact_slot(f, s) else {
-                continue;
-            };
-            for r in 0..6 {
-                let Some(cr) = self.compact_slot(f, r) else {
-                    continue;
-                };
-                let mut block = hess.fixed_view_mut::<3, 3>(3 * cs, 3 * cr);
-                block += full.fixed_view::<3, 3>(3 * s, 3 * r);
+        let map: [Option<usize>; FULL] = std::array::from_fn(|i| self.compact_index(f, i));
+        for (i, ci) in map.iter().enumerate() {
+            let Some(ci) = *ci else { continue };
+            for (j, cj) in map.iter().enumerate() {
+                let Some(cj) = *cj else { continue };
+                hess[(ci, cj)] += full[(i, j)];
             }
         }
     }
 
-    /// Maps a full-stencil slot (0–5) to its position in the compact local
-    /// layout of face `f`, or `None` for an absent opposite vertex.
-    fn compact_slot(&self, f: usize, slot: usize) -> Option<usize> {
-        if slot < 3 {
-            Some(slot)
-        } else {
-            self.opposite_slots[f][slot - 3].map(usize::from)
+    /// Minimises the bending energy over the edge angles with the positions
+    /// in `x` (global DOF vector) held fixed, updating the angles in `x`.
+    ///
+    /// A Newton solve on the |E| angles only, with closed-form element
+    /// derivatives ([`DirectorAngles`]); the stretching energy does not
+    /// depend on the angles.
+    ///
+    /// # Errors
+    /// [`crate::ShellError::InvalidParameter`] for the averaged operator
+    /// (it has no angles); Newton failures.
+    #[track_caller]
+    pub fn optimize_angles(&self, x: &mut [f64], options: &NewtonOptions) -> Result<NewtonReport> {
+        let Some(variant) = self.operator.director() else {
+            return Err(ShellError::InvalidParameter {
+                name: "shape_operator".into(),
+                value: 0.0,
+                reason: "the averaged mid-edge operator has no director angles",
+            });
+        };
+        assert_eq!(x.len(), self.num_dofs(), "global DOF vector length");
+        let base = 3 * self.num_vertices;
+        let angles_energy = DirectorAngles::new(self, variant, &x[..base]);
+        let pattern = HessianPattern::new(&angles_energy, self.num_edges);
+        let mut newton = Newton::new(&pattern)?;
+        let mut objective = EnergyObjective::new(angles_energy, pattern, PsdProjection::None);
+        Ok(newton.minimize(&mut objective, &mut x[base..], options)?)
+    }
+}
+
+/// The bending energy of a director shell as a function of its edge angles
+/// only, positions fixed: an [`ElementEnergy`] on the |E| angles (element f
+/// has the DOFs of its three edges).
+///
+/// Per face and edge, hₑ and φₑ/2 are computed once; then
+/// cₑ = −hₑ s(ψₑ), ψₑ = φₑ/2 + σθₑ, ∂cₑ/∂θₑ = −σhₑ s′(ψₑ),
+/// ∂²cₑ/∂θₑ² = −hₑ s″(ψₑ), and the element Hessian is
+/// Σ_{e,g} W(Bₑ, B_g) c′ₑ c′_g + δ_{eg} (∂W/∂cₑ) c″ₑ.
+#[derive(Debug)]
+pub struct DirectorAngles<'a> {
+    shell: &'a KoiterShell,
+    variant: DirectorVariant,
+    /// Per face and edge: (hₑ, φₑ/2).
+    geometry: Vec<[(f64, f64); 3]>,
+}
+
+impl<'a> DirectorAngles<'a> {
+    /// The angle energy of `shell` at vertex coordinates `positions`.
+    pub fn new(shell: &'a KoiterShell, variant: DirectorVariant, positions: &[f64]) -> Self {
+        let geometry = (0..shell.num_elements())
+            .into_par_iter()
+            .map(|f| {
+                let dofs = shell.element_dofs(f);
+                let x_e: Vec<f64> = dofs
+                    .iter()
+                    .map(|&d| positions.get(d).copied().unwrap_or(0.0))
+                    .collect();
+                let xf = shell.expand(f, &x_e);
+                std::array::from_fn(|e| {
+                    let hinge = KoiterShell::hinge(&xf, e);
+                    let half = if shell.opposite_slots[f][e].is_some() {
+                        half_dihedral_generic(&hinge)
+                    } else {
+                        0.0
+                    };
+                    (altitude_generic(&hinge), half)
+                })
+            })
+            .collect();
+        Self {
+            shell,
+            variant,
+            geometry,
+        }
+    }
+
+    /// Edge heights and their first and second angle derivatives of face f.
+    fn heights(&self, f: usize, theta: &[f64]) -> [(f64, f64, f64); 3] {
+        std::array::from_fn(|e| {
+            let (h, half) = self.geometry[f][e];
+            let sigma = self.shell.edge_signs[f][e];
+            let (s, s1, s2) = self.variant.profile(half + sigma * theta[e]);
+            (-h * s, -sigma * h * s1, -h * s2)
+        })
+    }
+}
+
+impl ElementEnergy for DirectorAngles<'_> {
+    fn num_elements(&self) -> usize {
+        self.geometry.len()
+    }
+
+    fn element_dofs(&self, e: usize) -> &[usize] {
+        &self.shell.face_edges[e]
+    }
+
+    fn element_value(&self, f: usize, x_e: &[f64]) -> f64 {
+        let t = self.shell.terms(f);
+        let c = self.heights(f, x_e).map(|d| d.0);
+        let b = second_form_from_heights(&c);
+        t.bend_scale
+            * self
+                .shell
+                .rest
+                .material(f)
+                .norm_sq(t.a_bar_inv, &(b - t.b_bar))
+    }
+
+    fn element_gradient_into(&self, f: usize, x_e: &[f64], grad: &mut [f64]) {
+        let t = self.shell.terms(f);
+        let mat = self.shell.rest.material(f);
+        let d = self.heights(f, x_e);
+        let b = second_form_from_heights(&d.map(|d| d.0));
+        let moment = mat.norm_sq_gradient(t.a_bar_inv, &(b - t.b_bar));
+        for e in 0..3 {
+            let dw = moment.component_mul(&matrix(&SECOND_FORM_BASIS[e])).sum();
+            grad[e] = t.bend_scale * dw * d[e].1;
+        }
+    }
+
+    fn element_hessian_into(&self, f: usize, x_e: &[f64], mut hess: DMatrixViewMut<'_, f64>) {
+        let t = self.shell.terms(f);
+        let mat = self.shell.rest.material(f);
+        let d = self.heights(f, x_e);
+        let b = second_form_from_heights(&d.map(|d| d.0));
+        let moment = mat.norm_sq_gradient(t.a_bar_inv, &(b - t.b_bar));
+        for e in 0..3 {
+            for g in 0..3 {
+                let w = mat.norm_sq_second(
+                    t.a_bar_inv,
+                    &matrix(&SECOND_FORM_BASIS[e]),
+                    &matrix(&SECOND_FORM_BASIS[g]),
+                );
+                hess[(e, g)] = t.bend_scale * w * d[e].1 * d[g].1;
+            }
+            let dw = moment.component_mul(&matrix(&SECOND_FORM_BASIS[e])).sum();
+            hess[(e, e)] += t.bend_scale * dw * d[e].2;
         }
     }
 }

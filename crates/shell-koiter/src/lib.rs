@@ -11,12 +11,16 @@
 //! - [`midedge`]: the per-edge "heights" cₑ from which b is built, with
 //!   gradients and Hessians, for area-weighted and unit-average mid-edge
 //!   normals.
+//! - [`midedge_director`]: edge heights of the mid-edge operators with one
+//!   director angle per edge (tan and sin variants, \[Grinspun2006\]), which
+//!   stay consistent on meshes where the averaged operator is not.
 //! - [`rest_state`]: per-face ā, b̄, thickness and material.
 //! - [`growth`]: rest forms ā, b̄ from growth and swelling laws and JSON files.
 //! - [`dynamics`]: lumped masses, implicit Euler with Kelvin–Voigt damping,
 //!   static equilibrium, pinned vertices.
 //! - [`koiter_energy`]: [`KoiterShell`], the elastic energy as an
-//!   [`geom_common::assembly::ElementEnergy`].
+//!   [`geom_common::assembly::ElementEnergy`], with a choice of
+//!   [`ShapeOperator`].
 //! - [`diffusion`]: moisture or heat diffusion through the thickness and along
 //!   the sheet (thesis eqs. 2.4–2.5).
 //!
@@ -41,10 +45,12 @@ pub mod growth;
 pub mod koiter_energy;
 pub mod material;
 pub mod midedge;
+pub mod midedge_director;
 pub mod rest_state;
 
 pub use error::{Result, ShellError};
-pub use koiter_energy::KoiterShell;
+pub use koiter_energy::{KoiterShell, ShapeOperator};
 pub use material::StVK;
 pub use midedge::MidEdgeNormals;
+pub use midedge_director::DirectorVariant;
 pub use rest_state::ShellRestState;

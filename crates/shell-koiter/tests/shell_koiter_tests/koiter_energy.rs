@@ -18,14 +18,14 @@ use shell_koiter::{KoiterShell, MidEdgeNormals, ShellRestState, StVK};
 const NORMALS: [MidEdgeNormals; 2] = [MidEdgeNormals::AreaWeighted, MidEdgeNormals::UnitAverage];
 
 /// A small jittered grid: interior and boundary faces, irregular triangles.
-fn sheet() -> TriMesh {
+pub(super) fn sheet() -> TriMesh {
     let grid = generators::grid(1.0, 0.8, 4, 3, DiagonalPattern::Alternating).unwrap();
     generators::jitter_interior(&grid, 0.3, 5).unwrap()
 }
 
 /// A rest state with non-Euclidean ā (random SPD perturbation of a⁰) and a
 /// non-zero b̄, thickness 0.1 so stretching and bending are of similar size.
-fn perturbed_rest(mesh: &TriMesh, seed: u64) -> ShellRestState {
+pub(super) fn perturbed_rest(mesh: &TriMesh, seed: u64) -> ShellRestState {
     let mut rng = Pcg64::seed_from_u64(seed);
     let (a0, _) = shell_koiter::rest_state::rest_forms_of(mesh, MidEdgeNormals::AreaWeighted);
     let a_bar: Vec<Matrix2<f64>> = a0
@@ -53,7 +53,7 @@ fn perturbed_rest(mesh: &TriMesh, seed: u64) -> ShellRestState {
 }
 
 /// The sheet's positions bent and randomly perturbed out of plane.
-fn deformed(mesh: &TriMesh, seed: u64) -> Vec<f64> {
+pub(super) fn deformed(mesh: &TriMesh, seed: u64) -> Vec<f64> {
     let mut rng = Pcg64::seed_from_u64(seed);
     mesh.positions()
         .iter()
@@ -76,7 +76,7 @@ fn gather(energy: &KoiterShell, e: usize, x: &[f64]) -> Vec<f64> {
 // ~1e-9 relative error at the best step; 1e-6 leaves room for the
 // conditioning of the bending term without hiding a wrong derivative (a
 // missing term gives errors of order one).
-const FD_TOLERANCE: f64 = 1e-6;
+pub(super) const FD_TOLERANCE: f64 = 1e-6;
 
 #[test]
 fn element_derivatives_match_finite_differences() {
@@ -114,7 +114,7 @@ fn assembled_derivatives_match_finite_differences() {
 }
 
 /// A curved, irregular closed surface and an open one with boundary.
-fn curved_meshes() -> Vec<TriMesh> {
+pub(super) fn curved_meshes() -> Vec<TriMesh> {
     let sphere = generators::icosphere(1.0, 2).unwrap();
     let cylinder = generators::cylinder(0.5, 1.0, 12, 5).unwrap();
     vec![

@@ -1,4 +1,5 @@
 mod diffusion;
+mod director;
 mod dynamics;
 mod growth;
 mod koiter_energy;
