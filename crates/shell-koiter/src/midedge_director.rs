@@ -366,7 +366,9 @@ mod tests {
                 assert!((d.gradient - gradient).norm() < 1e-12 * gradient.norm());
                 assert!((d.hessian - hessian).norm() < 1e-11 * hessian.norm());
                 let g = director_edge_height_derivatives(edge, variant, false);
-                assert_eq!(g.gradient, d.gradient);
+                // First- and second-order duals round differently.
+                assert!((g.gradient - d.gradient).norm() < 1e-14 * d.gradient.norm());
+                assert_eq!(g.hessian, SMatrix::<f64, 13, 13>::zeros());
             }
         }
     }

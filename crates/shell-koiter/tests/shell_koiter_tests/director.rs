@@ -280,10 +280,9 @@ fn director_cylinder_ratio(operator: ShapeOperator, grid: Grid, n: usize, theta:
     energy.energies(&x).1 / continuum
 }
 
-/// Asserts |ratio − 1| < 2 % at 64 cells and a decreasing error from 16 to
-/// 64 cells, for every grid, angle θ and director variant; returns the
-/// ratios (grid-major) for the 128-cell measurement.
-fn check_consistency(resolutions: &[usize]) -> Vec<Vec<f64>> {
+/// The ratios for every director variant, grid and axis angle θ ∈ {0, 0.3,
+/// π/4} (rows, in that nesting order) at the given resolutions.
+fn consistency_table(resolutions: &[usize]) -> Vec<(String, Vec<f64>)> {
     use std::f64::consts::FRAC_PI_4;
     let mut rows = Vec::new();
     for (operator, _) in OPERATORS {
@@ -293,38 +292,53 @@ fn check_consistency(resolutions: &[usize]) -> Vec<Vec<f64>> {
                     .iter()
                     .map(|&n| director_cylinder_ratio(operator, grid, n, theta))
                     .collect();
-                let errors: Vec<f64> = ratios.iter().map(|q| (q - 1.0).abs()).collect();
-                let at_64 = resolutions.iter().position(|&n| n == 64).unwrap();
-                assert!(
-                    errors[at_64] < 0.02,
-                    "{operator:?} {grid:?} θ = {theta}: {ratios:?}"
-                );
-                // Monotone decrease, up to a round-off floor where the
-                // error is already tiny (fixed grids at θ = π/4).
-                for w in errors.windows(2) {
-                    assert!(
-                        w[1] < w[0] || w[1] < 1e-3,
-                        "{operator:?} {grid:?} θ = {theta}: {ratios:?}"
-                    );
-                }
-                rows.push(ratios);
+                rows.push((format!("{operator:?} {grid:?} θ = {theta:.3}"), ratios));
             }
         }
     }
     rows
 }
 
-#[test]
-fn director_bending_is_consistent_on_all_grids() {
-    check_consistency(&[16, 32, 64]);
+fn format_table(rows: &[(String, Vec<f64>)]) -> String {
+    rows.iter()
+        .map(|(name, r)| {
+            let cells: Vec<String> = r.iter().map(|q| format!("{q:.4}")).collect();
+            format!("{name}: {}", cells.join(" "))
+        })
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+/// Asserts convergence to 1 on every row: the error falls at first order
+/// (each halving of h divides it by 1.7 to 2.3), the Richardson extrapolation
+/// 2r(h) − r(2h) of the two finest resolutions is within 0.5 % of 1, and
+/// |r − 1| < 2.5 % at 64 cells. The remaining O(h) error is the free-edge
+/// boundary layer: the boundary angles relax the faces along the boundary,
+/// so the ratio approaches 1 from below (about 1.45/n for n cells).
+fn assert_consistent(rows: &[(String, Vec<f64>)], resolutions: &[usize]) {
+    let table = format_table(rows);
+    let at_64 = resolutions.iter().position(|&n| n == 64).unwrap();
+    for (name, ratios) in rows {
+        let errors: Vec<f64> = ratios.iter().map(|q| (q - 1.0).abs()).collect();
+        assert!(errors[at_64] < 0.025, "{name}\n{table}");
+        for w in errors.windows(2) {
+            let rate = w[0] / w[1];
+            assert!((1.7..2.3).contains(&rate), "{name}: rate {rate}\n{table}");
+        }
+        let k = ratios.len() - 1;
+        let extrapolated = 2.0 * ratios[k] - ratios[k - 1];
+        assert!(
+            (extrapolated - 1.0).abs() < 5e-3,
+            "{name}: extrapolated {extrapolated}\n{table}"
+        );
+    }
 }
 
 #[test]
-#[ignore = "128 cells per side: run with --release -- --ignored"]
-fn director_bending_is_consistent_on_all_grids_at_128_cells() {
-    let rows = check_consistency(&[16, 32, 64, 128]);
-    for row in rows {
-        let cells: Vec<String> = row.iter().map(|q| format!("{q:.4}")).collect();
-        eprintln!("{}", cells.join(" "));
-    }
+fn director_bending_is_consistent_on_all_grids() {
+    // Measured (table in docs/shell.md): e.g. tan on the checkerboard at
+    // θ = π/4: 0.932 0.966 0.983 0.991, where the averaged operator gives
+    // 1.599 1.625 1.637 1.644. All 96 solves take about 10 s.
+    let resolutions = [16, 32, 64, 128];
+    assert_consistent(&consistency_table(&resolutions), &resolutions);
 }
