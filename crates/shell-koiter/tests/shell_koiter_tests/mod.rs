@@ -1,5 +1,6 @@
 mod determinism;
 mod diffusion;
+mod director;
 mod dynamics;
 mod environment;
 mod growth;
