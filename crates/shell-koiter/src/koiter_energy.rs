@@ -74,11 +74,28 @@ const FULL: usize = 21;
 /// Offset of the angles in the full-stencil layout.
 const ANGLES: usize = 18;
 
+/// Which Hessian the bending term contributes.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Deserialize, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BendingHessian {
+    /// The exact second derivative.
+    #[default]
+    Exact,
+    /// The Gauss–Newton approximation of thesis §2.5: writing the bending
+    /// energy of a face as (h³√det ā/24)(r₁² + r₂²) with
+    /// r₁ = √(α/2) tr(ā⁻¹(b − b̄)) and r₂ = √(β tr([ā⁻¹(b − b̄)]²)), the Hessian
+    /// is approximated by (h³√det ā/12)(∇r₁∇r₁ᵀ + ∇r₂∇r₂ᵀ): positive
+    /// semi-definite, cheaper (no second derivatives of b), and ∇r₂ is taken
+    /// as zero where r₂ = 0.
+    GaussNewton,
+}
+
 /// The Koiter energy of a mesh's connectivity with a given rest state.
 #[derive(Debug, Clone)]
 pub struct KoiterShell {
     rest: ShellRestState,
     operator: ShapeOperator,
+    bending_hessian: BendingHessian,
     num_vertices: usize,
     num_edges: usize,
     /// Per face: which local vertex slot (3, 4, 5) holds the opposite vertex
@@ -175,6 +192,7 @@ impl KoiterShell {
         Self {
             rest,
             operator,
+            bending_hessian: BendingHessian::Exact,
             num_vertices: mesh.num_vertices(),
             num_edges: topology.edges().len(),
             opposite_slots,
@@ -183,6 +201,17 @@ impl KoiterShell {
             dof_offsets,
             dofs,
         }
+    }
+
+    /// The same energy with the bending Hessian `kind` (exact by default).
+    pub fn with_bending_hessian(mut self, kind: BendingHessian) -> Self {
+        self.bending_hessian = kind;
+        self
+    }
+
+    /// The bending Hessian in use.
+    pub fn bending_hessian(&self) -> BendingHessian {
+        self.bending_hessian
     }
 
     /// The rest state.
@@ -458,7 +487,9 @@ impl KoiterShell {
 
         // Bending: intermediates are the edge heights cₑ, each a function of
         // its `[p, a, b, q, θₑ]`.
-        let terms = self.edge_terms(f, &xf, hess.is_some());
+        // Gauss–Newton needs only first derivatives of the edge heights.
+        let second = hess.is_some() && self.bending_hessian == BendingHessian::Exact;
+        let terms = self.edge_terms(f, &xf, second);
         let heights: [f64; 3] = std::array::from_fn(|e| terms[e].as_ref().map_or(0.0, |d| d.value));
         let b = second_form_from_heights(&heights);
         let moment = mat.norm_sq_gradient(t.a_bar_inv, &(b - t.b_bar));
@@ -470,7 +501,30 @@ impl KoiterShell {
                 grad[full_index(e, k)] += d.gradient[k] * (t.bend_scale * dwb[e]);
             }
         }
-        if let Some(h) = hess {
+        if let (Some(h), BendingHessian::GaussNewton) = (hess.as_deref_mut(), self.bending_hessian)
+        {
+            // ∇rᵢ = Σₑ (∂rᵢ/∂cₑ) ∇cₑ with ∂r₁/∂cₑ = √(α/2) tr(ā⁻¹Bₑ) and
+            // ∂r₂/∂cₑ = β tr(N ā⁻¹Bₑ)/r₂, N = ā⁻¹(b − b̄).
+            let n = t.a_bar_inv * (b - t.b_bar);
+            let r2 = (mat.beta * (n * n).trace()).max(0.0).sqrt();
+            let mut g1 = SVector::<f64, FULL>::zeros();
+            let mut g2 = SVector::<f64, FULL>::zeros();
+            for (e, term) in terms.iter().enumerate() {
+                let Some(d) = term else { continue };
+                let basis = t.a_bar_inv * matrix(&SECOND_FORM_BASIS[e]);
+                let d1 = (0.5 * mat.alpha).sqrt() * basis.trace();
+                let d2 = if r2 > 0.0 {
+                    mat.beta * (n * basis).trace() / r2
+                } else {
+                    0.0
+                };
+                for k in 0..13 {
+                    g1[full_index(e, k)] += d1 * d.gradient[k];
+                    g2[full_index(e, k)] += d2 * d.gradient[k];
+                }
+            }
+            *h += (g1 * g1.transpose() + g2 * g2.transpose()) * (2.0 * t.bend_scale);
+        } else if let Some(h) = hess {
             for (e, term_e) in terms.iter().enumerate() {
                 let Some(de) = term_e else { continue };
                 for (g, term_g) in terms.iter().enumerate() {

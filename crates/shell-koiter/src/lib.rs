@@ -52,7 +52,7 @@ pub mod midedge_director;
 pub mod rest_state;
 
 pub use error::{Result, ShellError};
-pub use koiter_energy::{KoiterShell, ShapeOperator};
+pub use koiter_energy::{BendingHessian, KoiterShell, ShapeOperator};
 pub use material::StVK;
 pub use midedge::MidEdgeNormals;
 pub use midedge_director::DirectorVariant;

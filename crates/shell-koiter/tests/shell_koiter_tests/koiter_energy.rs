@@ -359,3 +359,107 @@ fn averaged_midedge_bending_is_consistent_on_fixed_grids_only() {
     let jack = cylinder_energy_ratio(DiagonalPattern::UnionJack, 64, FRAC_PI_4);
     assert!((jack - 1.64).abs() < 0.01, "union jack, θ = π/4: {jack}");
 }
+
+/// The bending part of element `e`'s Hessian: the energy is h·S + h³·B in
+/// the thickness h, so two thicknesses separate B from the stretching S.
+fn bending_hessian_of(
+    mesh: &TriMesh,
+    kind: shell_koiter::BendingHessian,
+    e: usize,
+    x: &[f64],
+) -> nalgebra::DMatrix<f64> {
+    let hessian = |h: f64| {
+        let rest = perturbed_rest(mesh, 12);
+        let n = mesh.num_faces();
+        let a_bar = (0..n).map(|f| *rest.a_bar(f)).collect();
+        let b_bar = (0..n).map(|f| *rest.b_bar(f)).collect();
+        let rest =
+            ShellRestState::try_new(a_bar, b_bar, vec![h; n], vec![*rest.material(0); n]).unwrap();
+        let energy =
+            KoiterShell::new(mesh, rest, MidEdgeNormals::AreaWeighted).with_bending_hessian(kind);
+        let x_e = gather(&energy, e, x);
+        let mut hess = nalgebra::DMatrix::zeros(x_e.len(), x_e.len());
+        energy.element_hessian_into(e, &x_e, hess.as_view_mut());
+        hess / h
+    };
+    let (h1, h2) = (0.1, 0.2);
+    (hessian(h2) - hessian(h1)) / (h2 * h2 - h1 * h1)
+}
+
+#[test]
+fn gauss_newton_bending_hessian_is_positive_semi_definite() {
+    use shell_koiter::BendingHessian;
+    let mesh = sheet();
+    let x = deformed(&mesh, 11);
+    let mut indefinite_exact = 0;
+    for e in 0..mesh.num_faces() {
+        let gn = bending_hessian_of(&mesh, BendingHessian::GaussNewton, e, &x);
+        let exact = bending_hessian_of(&mesh, BendingHessian::Exact, e, &x);
+        let scale = gn.norm().max(1e-300);
+        // Separating B from two thicknesses costs a few digits of round-off.
+        let min_gn = gn.symmetric_eigenvalues().min();
+        assert!(
+            min_gn > -1e-8 * scale,
+            "face {e}: λ_min = {min_gn:e} (scale {scale:e})"
+        );
+        if exact.symmetric_eigenvalues().min() < -1e-6 * exact.norm() {
+            indefinite_exact += 1;
+        }
+    }
+    // The check means something: the exact bending Hessian is indefinite on
+    // some faces of this bent, non-Euclidean sheet.
+    assert!(indefinite_exact > 0);
+}
+
+#[test]
+fn gauss_newton_bending_reaches_the_same_equilibrium() {
+    use geom_common::assembly::PsdProjection;
+    use shell_koiter::BendingHessian;
+    use shell_koiter::dynamics::{ShellOptions, ShellSimulation};
+    // The square rolled by b̄ = diag(2, 0) (see the dynamics tests), solved
+    // with the exact and the Gauss–Newton bending Hessian: the Hessian only
+    // steers Newton, so both reach the same minimiser to solver tolerance.
+    let mesh = generators::grid(1.0, 1.0, 8, 8, DiagonalPattern::Fixed).unwrap();
+    let x0 = mesh.positions();
+    let (a_bar, b_bar): (Vec<_>, Vec<_>) = mesh
+        .faces()
+        .iter()
+        .map(|f| {
+            let (e1, e2) = (x0[f[1]] - x0[f[0]], x0[f[2]] - x0[f[0]]);
+            let t = Matrix2::new(e1.x, e2.x, e1.y, e2.y);
+            (
+                t.transpose() * t,
+                t.transpose() * Matrix2::new(2.0, 0.0, 0.0, 0.0) * t,
+            )
+        })
+        .unzip();
+    let n = mesh.num_faces();
+    let rest =
+        ShellRestState::try_new(a_bar, b_bar, vec![0.01; n], vec![StVK::new(1e5, 0.3); n]).unwrap();
+    let solve = |kind| {
+        let energy = KoiterShell::new(&mesh, rest.clone(), MidEdgeNormals::AreaWeighted)
+            .with_bending_hessian(kind);
+        let options = ShellOptions {
+            projection: PsdProjection::Clamp(0.0),
+            ..ShellOptions::default()
+        };
+        let mut sim =
+            ShellSimulation::try_new(mesh.clone(), energy, mesh.flat_positions(), &[], options)
+                .unwrap();
+        let report = sim.solve_static().unwrap();
+        (sim.positions().to_vec(), report.bending)
+    };
+    let (x_exact, e_exact) = solve(BendingHessian::Exact);
+    let (x_gn, e_gn) = solve(BendingHessian::GaussNewton);
+    assert!(
+        (e_exact - e_gn).abs() < 1e-8 * e_exact,
+        "{e_exact} vs {e_gn}"
+    );
+    let shape = |x: &[f64]| {
+        x.chunks_exact(3)
+            .map(|c| Vector3::new(c[0], c[1], c[2]))
+            .collect::<Vec<_>>()
+    };
+    let (rms, _) = geom_common::alignment::aligned_distances(&shape(&x_gn), &shape(&x_exact));
+    assert!(rms < 1e-6, "{rms:e}");
+}
