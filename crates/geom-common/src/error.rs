@@ -156,6 +156,16 @@ pub enum Error {
         message: String,
     },
 
+    /// A recording backend (MCAP, Rerun) could not create, write or finish
+    /// its file.
+    #[error("{}: cannot record: {message}", path.display())]
+    Recording {
+        /// The recording file.
+        path: PathBuf,
+        /// What failed, as the backend put it.
+        message: String,
+    },
+
     // ----- point clouds and neighbourhoods -------------------------------
     /// A per-point attribute has the wrong length.
     #[error("attribute `{name}` has {len} values but the cloud has {expected} points")]

@@ -22,7 +22,17 @@
 //!   assembly with a fixed pattern, sparse Cholesky with symbolic reuse and a
 //!   diagonal-shift fallback, and a Newton minimiser with line search.
 //!
+//! - `record` (feature `record`): recordings of solver runs, a `Recorder`
+//!   trait with MCAP, OBJ-frame and (feature `rerun`) Rerun backends.
+//!
 //! All errors are variants of [`Error`].
+//!
+//! ## Features
+//! - `record`: the `record` module with its MCAP and frame backends (the
+//!   `mcap` and `serde_json` crates).
+//! - `rerun`: `record::RerunRecorder`, writing `.rrd` files with the Rerun
+//!   SDK (about 400 crates; implies `record`).
+//! - `test-utils`: finite-difference checks and fixtures for tests.
 //!
 //! ## References
 //! - \[Chen2022\] H. Chen, *Discrete Representation of Elastic Bodies for
@@ -40,6 +50,8 @@ pub mod mls;
 pub mod neighborhood;
 pub mod newton;
 pub mod point_cloud;
+#[cfg(feature = "record")]
+pub mod record;
 pub mod sampling;
 pub mod tangent_plane;
 #[cfg(any(test, feature = "test-utils"))]
