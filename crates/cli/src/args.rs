@@ -37,6 +37,23 @@ pub enum Command {
         /// (the value is TOML; bare words are strings). Repeatable.
         #[arg(long = "set", value_name = "KEY.PATH=VALUE")]
         overrides: Vec<String>,
+        /// Recordings to write into the output folder, comma-separated:
+        /// `rrd` (recording.rrd, for the Rerun viewer), `mcap`
+        /// (recording.mcap, for scripts), `frames` (frames/step_NNNNNN.obj),
+        /// or `none`.
+        #[arg(
+            long,
+            value_enum,
+            value_delimiter = ',',
+            default_value = "rrd,mcap",
+            value_name = "BACKENDS"
+        )]
+        record: Vec<crate::recording::Backend>,
+        /// Record positions (and frames) every N steps; the first and last
+        /// states are always recorded, scalars every step.
+        #[arg(long, default_value_t = 1, value_name = "N",
+              value_parser = clap::value_parser!(u64).range(1..))]
+        every: u64,
     },
     /// Parse and check a scene without running it: keys, ranges, and the
     /// geometry it loads.

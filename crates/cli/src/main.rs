@@ -6,6 +6,7 @@
 mod args;
 mod experiments;
 mod mesh_info;
+mod recording;
 mod run;
 mod scene;
 mod shell_energy;
@@ -35,7 +36,18 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
             out,
             force,
             overrides,
-        } => run::run(&scene, out.as_deref(), force, &overrides),
+            record,
+            every,
+        } => run::run(
+            &scene,
+            out.as_deref(),
+            force,
+            &overrides,
+            &recording::RecordOptions {
+                backends: record,
+                every,
+            },
+        ),
         Command::Validate { scene, overrides } => run::validate(&scene, &overrides),
         Command::Mesh {
             command: MeshCommand::Info { file, json },

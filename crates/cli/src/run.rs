@@ -3,7 +3,9 @@
 //! A run gets its own folder holding `scene.toml` (the fully resolved scene)
 //! and `report.json` (what ran, wall time, outcome, solver statistics). The
 //! report is written whether the run succeeds or fails, so a failed run leaves
-//! a record of why.
+//! a record of why. Its recordings (`--record`) are closed before the report
+//! is written, also when the run fails or ctrl-c stops it (status
+//! `interrupted`, exit code 130).
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -12,7 +14,12 @@ use std::time::{Instant, SystemTime};
 use anyhow::{Context, Result, bail};
 use serde::Serialize;
 
-use crate::scene::{self, Geometry, Scene};
+use crate::recording::{Interrupt, RecordOptions, Recording};
+use crate::scene::{self, Geometry, LoadedScene, Scene};
+
+/// Exit code of a run stopped by ctrl-c (128 + SIGINT, the shell's
+/// convention).
+const INTERRUPTED: u8 = 130;
 
 /// `dreb validate`: parses, checks and loads the geometry; prints a summary.
 pub fn validate(path: &Path, overrides: &[String]) -> Result<ExitCode> {
@@ -32,9 +39,17 @@ pub fn validate(path: &Path, overrides: &[String]) -> Result<ExitCode> {
 }
 
 /// `dreb run`.
-pub fn run(path: &Path, out: Option<&Path>, force: bool, overrides: &[String]) -> Result<ExitCode> {
+pub fn run(
+    path: &Path,
+    out: Option<&Path>,
+    force: bool,
+    overrides: &[String],
+    record: &RecordOptions,
+) -> Result<ExitCode> {
     let started = SystemTime::now();
     let clock = Instant::now();
+    record.check()?;
+    let interrupt = Interrupt::install();
     let loaded = scene::load(path, overrides)?;
     let out = match out {
         Some(dir) => dir.to_path_buf(),
@@ -46,10 +61,19 @@ pub fn run(path: &Path, out: Option<&Path>, force: bool, overrides: &[String]) -
         .with_context(|| format!("cannot write {}", scene_file.display()))?;
 
     let mut geometry = None;
+    let mut rrd = None;
     let outcome = loaded.scene.load_geometry().and_then(|g| {
         geometry = Some(GeometrySummary::of(&g));
-        solve(&loaded.scene, g, &out)
+        let mut recording = open_recording(record, &out, &loaded, &g)?;
+        rrd = recording.rrd().map(Path::to_path_buf);
+        let solved = solve(&loaded.scene, g, &out, &mut recording, &interrupt);
+        // Close the files also when the solve failed: they show how far it got.
+        let finished = recording.finish();
+        let solved = solved?;
+        finished?;
+        Ok(solved)
     });
+    let interrupted = outcome.as_ref().is_ok_and(|s| s.interrupted);
     let report = Report {
         dreb_version: env!("CARGO_PKG_VERSION"),
         scene: loaded.name.clone(),
@@ -57,14 +81,14 @@ pub fn run(path: &Path, out: Option<&Path>, force: bool, overrides: &[String]) -
         scene_file: path.display().to_string(),
         started_utc: humantime::format_rfc3339_seconds(started).to_string(),
         wall_time_seconds: clock.elapsed().as_secs_f64(),
-        status: if outcome.is_ok() {
-            "completed"
-        } else {
-            "failed"
+        status: match &outcome {
+            Ok(_) if interrupted => "interrupted",
+            Ok(_) => "completed",
+            Err(_) => "failed",
         },
         error: outcome.as_ref().err().map(|e| format!("{e:#}")),
         geometry,
-        result: outcome.as_ref().ok().cloned(),
+        result: outcome.as_ref().ok().map(|s| s.result.clone()),
     };
     let report_file = out.join("report.json");
     let json = serde_json::to_string_pretty(&report).expect("the report serialises");
@@ -72,22 +96,59 @@ pub fn run(path: &Path, out: Option<&Path>, force: bool, overrides: &[String]) -
         .with_context(|| format!("cannot write {}", report_file.display()))?;
     match outcome {
         Ok(_) => {
-            println!("run finished: {}", out.display());
-            Ok(ExitCode::SUCCESS)
+            if interrupted {
+                println!("run interrupted: {}", out.display());
+            } else {
+                println!("run finished: {}", out.display());
+            }
+            if let Some(rrd) = rrd {
+                println!("open the recording with: rerun {}", rrd.display());
+            }
+            Ok(if interrupted {
+                ExitCode::from(INTERRUPTED)
+            } else {
+                ExitCode::SUCCESS
+            })
         }
         Err(e) => Err(e.context(format!("run failed; report in {}", report_file.display()))),
     }
 }
 
+/// Opens the recordings and says where they go.
+fn open_recording(
+    record: &RecordOptions,
+    out: &Path,
+    loaded: &LoadedScene,
+    geometry: &Geometry,
+) -> Result<Recording> {
+    let mesh = match geometry {
+        Geometry::Mesh(m) => Some(m.as_ref()),
+        Geometry::Points(_) => None,
+    };
+    let recording = Recording::open(record, out, loaded, mesh)?;
+    let outputs = recording.outputs();
+    if !outputs.is_empty() {
+        let names: Vec<String> = outputs.iter().map(|p| p.display().to_string()).collect();
+        println!("recording: {}", names.join(", "));
+    }
+    Ok(recording)
+}
+
 /// Hands the loaded geometry to the scene's solver; returns the report's
 /// `result` section.
-fn solve(scene: &Scene, geometry: Geometry, out: &Path) -> Result<serde_json::Value> {
+fn solve(
+    scene: &Scene,
+    geometry: Geometry,
+    out: &Path,
+    recording: &mut Recording,
+    interrupt: &Interrupt,
+) -> Result<crate::experiments::shell::Solved> {
     match scene {
         Scene::Shell(s) => {
             let Geometry::Mesh(mesh) = geometry else {
                 bail!("a shell scene needs a mesh, not a point cloud")
             };
-            crate::experiments::shell::run(s, *mesh, out)
+            crate::experiments::shell::run(s, *mesh, out, recording, interrupt)
         }
         Scene::Isometry(_) => bail!(
             "the `isometry` solver (mls-isometry) is not built yet: `dreb validate` checks this \

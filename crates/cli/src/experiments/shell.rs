@@ -2,6 +2,13 @@
 //! dynamically, writes `rest.obj`, `rest_forms.json` and `final.obj`, and
 //! measures the analytic benchmarks of
 //! thesis §2.7.1 where the rest state has an exact solution.
+//!
+//! It records (see `docs/recordings.md`): step 0 is the initial state, with
+//! the mesh and its pinned vertices; in dynamic mode step k is the state
+//! after k time steps, with the per-step scalars every step and the mesh
+//! (and its displacement field) every `--every` steps and at the last step;
+//! in static mode step 1 is the equilibrium. Ctrl-c ends a dynamic run after
+//! the current step.
 
 use std::path::Path;
 
@@ -17,6 +24,7 @@ use shell_koiter::growth::{self, RestForms, StereographicSphere};
 use shell_koiter::rest_state::rest_forms_of;
 use shell_koiter::{KoiterShell, StVK};
 
+use crate::recording::{Interrupt, MESH_PATH, Recording};
 use crate::scene::ShellScene;
 use crate::scene::shell::{RestSpec, SolveMode};
 
@@ -24,9 +32,26 @@ use crate::scene::shell::{RestSpec, SolveMode};
 /// mean edge length (thesis §2.5, "Symmetry-Breaking").
 const FLAT_PERTURBATION: f64 = 1e-4;
 
-/// Runs the scene on `mesh`, writing into `out`; returns the report's
-/// `solver` and `analysis` sections.
-pub fn run(scene: &ShellScene, mesh: TriMesh, out: &Path) -> Result<Value> {
+/// Logging path of the pinned vertices.
+const PINS_PATH: &str = "world/shell/pinned";
+
+/// What a shell run returns to `dreb run`.
+pub struct Solved {
+    /// The report's `solver` and `analysis` sections.
+    pub result: Value,
+    /// Whether ctrl-c stopped it before the end.
+    pub interrupted: bool,
+}
+
+/// Runs the scene on `mesh`, writing into `out` and logging into
+/// `recording`; returns the report's `solver` and `analysis` sections.
+pub fn run(
+    scene: &ShellScene,
+    mesh: TriMesh,
+    out: &Path,
+    recording: &mut Recording,
+    interrupt: &Interrupt,
+) -> Result<Solved> {
     let n = mesh.num_faces();
     let forms = rest_forms(scene, &mesh)?;
     let flat_rest = forms.b_bar().iter().all(|b| b.iter().all(|&x| x == 0.0));
@@ -73,12 +98,22 @@ pub fn run(scene: &ShellScene, mesh: TriMesh, out: &Path) -> Result<Value> {
     let mut sim =
         ShellSimulation::try_new(mesh.clone(), energy, initial, &scene.pins.vertices, options)?;
 
+    let rest_positions = mesh.flat_positions();
+    let mut log = StateLogger {
+        recording,
+        mesh: &mesh,
+        rest: &rest_positions,
+    };
+    log.initial(sim.positions(), &scene.pins.vertices)?;
+    let mut interrupted = false;
+
     let clock = std::time::Instant::now();
     let solver = match (scene.solve.mode, &scene.time) {
         (SolveMode::Dynamic, Some(time)) => {
             let steps = (time.duration / time.dt).round().max(1.0) as usize;
             let mut iterations = Vec::with_capacity(steps);
             let mut last = None;
+            let mut done = 0;
             for step in 0..steps {
                 if let Some((start, target)) = &start_forms {
                     let w = ((sim.time() + time.dt) / ramp).min(1.0);
@@ -104,12 +139,20 @@ pub fn run(scene: &ShellScene, mesh: TriMesh, out: &Path) -> Result<Value> {
                     }
                 };
                 iterations.push(r.newton.iterations);
+                done = step + 1;
+                interrupted = interrupt.is_set();
+                let frame = done == steps || interrupted || log.recording.is_frame(done as u64);
+                log.step(done as u64, sim.time(), &r, frame.then(|| sim.positions()))?;
                 last = Some(r);
+                if interrupted {
+                    break;
+                }
             }
             let last = last.expect("at least one step");
             json!({
                 "mode": "dynamic",
                 "steps": steps,
+                "steps_done": done,
                 "dt": time.dt,
                 "simulated_time": sim.time(),
                 "newton_iterations_total": iterations.iter().sum::<usize>(),
@@ -120,6 +163,7 @@ pub fn run(scene: &ShellScene, mesh: TriMesh, out: &Path) -> Result<Value> {
         }
         _ => {
             let r = sim.solve_static().context("static solve")?;
+            log.step(1, sim.time(), &r, Some(sim.positions()))?;
             json!({
                 "mode": "static",
                 "wall_time_seconds": clock.elapsed().as_secs_f64(),
@@ -129,11 +173,67 @@ pub fn run(scene: &ShellScene, mesh: TriMesh, out: &Path) -> Result<Value> {
     };
 
     let deformed = write_shape(&mesh, sim.positions(), &out.join("final.obj"))?;
-    Ok(json!({
-        "solver": solver,
-        "perturbation": amplitude,
-        "analysis": analysis(scene, &mesh, &deformed),
-    }))
+    Ok(Solved {
+        result: json!({
+            "solver": solver,
+            "perturbation": amplitude,
+            "analysis": analysis(scene, &mesh, &deformed),
+        }),
+        interrupted,
+    })
+}
+
+/// Logs the shell's states into the run's recording.
+struct StateLogger<'a> {
+    recording: &'a mut Recording,
+    mesh: &'a TriMesh,
+    rest: &'a [f64],
+}
+
+impl StateLogger<'_> {
+    /// Step 0: the initial shape and the pinned vertices (which stay put).
+    fn initial(&mut self, x: &[f64], pinned: &[usize]) -> Result<()> {
+        self.recording.recorder().set_time(0, 0.0)?;
+        self.shape(x)?;
+        self.recording.recorder().log_marked(PINS_PATH, x, pinned)?;
+        self.recording.flush(true)
+    }
+
+    /// Step `step` at time `t`: the scalars of `r`, and the shape `x` if
+    /// given (then the files are flushed).
+    fn step(&mut self, step: u64, t: f64, r: &StepReport, x: Option<&[f64]>) -> Result<()> {
+        let recorder = self.recording.recorder();
+        recorder.set_time(step, t)?;
+        recorder.log_scalars(&[
+            ("stretching_energy", r.stretching),
+            ("bending_energy", r.bending),
+            ("kinetic_energy", r.kinetic),
+            ("newton_iterations", r.newton.iterations as f64),
+            ("line_search_steps", r.newton.line_search_steps as f64),
+            ("gradient_norm", r.newton.gradient_norm),
+            ("hessian_shifts", r.newton.shifts_used as f64),
+        ])?;
+        if let Some(x) = x {
+            self.shape(x)?;
+        }
+        self.recording.flush(x.is_some())
+    }
+
+    /// The mesh at `x` coloured by its displacement from the rest mesh.
+    fn shape(&mut self, x: &[f64]) -> Result<()> {
+        let displacement: Vec<f64> = x
+            .chunks_exact(3)
+            .zip(self.rest.chunks_exact(3))
+            .map(|(p, q)| {
+                ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt()
+            })
+            .collect();
+        let max = displacement.iter().copied().fold(0.0, f64::max);
+        let recorder = self.recording.recorder();
+        recorder.log_mesh(MESH_PATH, x, self.mesh.faces())?;
+        recorder.log_scalar_field(MESH_PATH, "displacement", &displacement, [0.0, max])?;
+        Ok(())
+    }
 }
 
 /// (1 − w) · start + w · target, face by face (a convex combination of SPD
