@@ -157,7 +157,7 @@ pub fn run(
                 "simulated_time": sim.time(),
                 "newton_iterations_total": iterations.iter().sum::<usize>(),
                 "newton_iterations_max": iterations.iter().max(),
-                "wall_time_per_step_seconds": clock.elapsed().as_secs_f64() / steps as f64,
+                "wall_time_per_step_seconds": clock.elapsed().as_secs_f64() / done.max(1) as f64,
                 "final": step_json(&last),
             })
         }
