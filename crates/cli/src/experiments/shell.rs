@@ -94,7 +94,8 @@ pub fn run(
             geom_common::assembly::PsdProjection::None
         },
     };
-    let energy = KoiterShell::new(&mesh, rest, scene.normals);
+    let energy = KoiterShell::new(&mesh, rest, scene.normals)
+        .with_bending_hessian(scene.solve.bending_hessian);
     let mut sim =
         ShellSimulation::try_new(mesh.clone(), energy, initial, &scene.pins.vertices, options)?;
 

@@ -107,6 +107,8 @@ pub struct SolveSpec {
     pub step_relative_tolerance: f64,
     /// Project element Hessians to positive semi-definite.
     pub psd_projection: bool,
+    /// Bending Hessian: "exact" or "gauss_newton" (thesis §2.5).
+    pub bending_hessian: shell_koiter::BendingHessian,
     /// Dynamic solves blend the rest forms linearly from the mesh's own
     /// (a⁰, b⁰) to the prescribed (ā, b̄) over this many seconds (0: the
     /// prescribed forms from the start).
@@ -128,6 +130,7 @@ impl Default for SolveSpec {
             gradient_tolerance: 1e-9,
             step_relative_tolerance: 1e-6,
             psd_projection: false,
+            bending_hessian: shell_koiter::BendingHessian::Exact,
             rest_ramp_time: 0.0,
             perturbation: None,
             seed: 0,
