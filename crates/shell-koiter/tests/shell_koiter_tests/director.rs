@@ -17,7 +17,7 @@ use shell_koiter::dynamics::{ShellOptions, ShellSimulation};
 use shell_koiter::midedge_director::rest_state_from_rest_mesh;
 use shell_koiter::{DirectorVariant, KoiterShell, MidEdgeNormals, ShapeOperator, StVK};
 
-use super::koiter_energy::{FD_TOLERANCE, curved_meshes, deformed, perturbed_rest, sheet};
+use super::koiter_energy::{FD_TOLERANCE, curved_meshes, deformed, gather, perturbed_rest, sheet};
 
 const OPERATORS: [(ShapeOperator, DirectorVariant); 2] = [
     (ShapeOperator::MidEdgeTan, DirectorVariant::Tan),
@@ -33,10 +33,6 @@ fn with_random_angles(energy: &KoiterShell, positions: &[f64], seed: u64) -> Vec
         *theta = rng.random_range(-0.3..0.3);
     }
     x
-}
-
-fn gather(energy: &KoiterShell, e: usize, x: &[f64]) -> Vec<f64> {
-    energy.element_dofs(e).iter().map(|&d| x[d]).collect()
 }
 
 #[test]

@@ -68,7 +68,7 @@ pub(super) fn deformed(mesh: &TriMesh, seed: u64) -> Vec<f64> {
         .collect()
 }
 
-fn gather(energy: &KoiterShell, e: usize, x: &[f64]) -> Vec<f64> {
+pub(super) fn gather(energy: &KoiterShell, e: usize, x: &[f64]) -> Vec<f64> {
     energy.element_dofs(e).iter().map(|&d| x[d]).collect()
 }
 
