@@ -106,33 +106,37 @@ pub enum NormalsArg {
 pub enum ShellCommand {
     /// Evaluate the discrete Koiter energy of a deformed mesh against a rest
     /// mesh (same connectivity): stretching, bending and total.
-    Energy {
-        /// The rest mesh (gives ā, b̄ unless --rest-forms is given).
-        #[arg(long)]
-        rest: PathBuf,
-        /// The deformed mesh.
-        #[arg(long)]
-        deformed: PathBuf,
-        /// Thickness h.
-        #[arg(long)]
-        thickness: f64,
-        /// Young's modulus E.
-        #[arg(long)]
-        young: f64,
-        /// Poisson's ratio ν.
-        #[arg(long)]
-        poisson: f64,
-        /// Per-face rest forms ā, b̄ from a JSON file instead of the rest mesh.
-        #[arg(long)]
-        rest_forms: Option<PathBuf>,
-        /// Mid-edge normals.
-        #[arg(long, value_enum, default_value = "area-weighted")]
-        normals: NormalsArg,
-        /// Print JSON.
-        #[arg(long)]
-        json: bool,
-        /// Also write the energy gradient, one vertex per line (x y z).
-        #[arg(long)]
-        gradient: Option<PathBuf>,
-    },
+    Energy(EnergyArgs),
+}
+
+/// Inputs of `dreb shell energy`.
+#[derive(Debug, clap::Args)]
+pub struct EnergyArgs {
+    /// The rest mesh (gives ā, b̄ unless --rest-forms is given).
+    #[arg(long)]
+    pub rest: PathBuf,
+    /// The deformed mesh.
+    #[arg(long)]
+    pub deformed: PathBuf,
+    /// Thickness h.
+    #[arg(long)]
+    pub thickness: f64,
+    /// Young's modulus E.
+    #[arg(long)]
+    pub young: f64,
+    /// Poisson's ratio ν.
+    #[arg(long)]
+    pub poisson: f64,
+    /// Per-face rest forms ā, b̄ from a JSON file instead of the rest mesh.
+    #[arg(long)]
+    pub rest_forms: Option<PathBuf>,
+    /// Mid-edge normals.
+    #[arg(long, value_enum, default_value = "area-weighted")]
+    pub normals: NormalsArg,
+    /// Print JSON.
+    #[arg(long)]
+    pub json: bool,
+    /// Also write the energy gradient, one vertex per line (x y z).
+    #[arg(long)]
+    pub gradient: Option<PathBuf>,
 }

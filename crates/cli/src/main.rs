@@ -53,29 +53,8 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
             command: MeshCommand::Info { file, json },
         } => mesh_info::mesh_info(&file, json),
         Command::Shell {
-            command:
-                ShellCommand::Energy {
-                    rest,
-                    deformed,
-                    thickness,
-                    young,
-                    poisson,
-                    rest_forms,
-                    normals,
-                    json,
-                    gradient,
-                },
-        } => shell_energy::shell_energy(&shell_energy::EnergyArgs {
-            rest,
-            deformed,
-            thickness,
-            young,
-            poisson,
-            rest_forms,
-            normals,
-            json,
-            gradient,
-        }),
+            command: ShellCommand::Energy(args),
+        } => shell_energy::shell_energy(&args),
     }
 }
 

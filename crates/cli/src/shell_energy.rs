@@ -1,7 +1,6 @@
 //! `dreb shell energy`: the discrete Koiter energy of a deformed mesh.
 
 use std::fmt::Write as _;
-use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::{Context, Result, bail};
@@ -11,20 +10,7 @@ use serde::Serialize;
 use shell_koiter::growth::RestForms;
 use shell_koiter::{KoiterShell, MidEdgeNormals, ShellRestState, StVK};
 
-use crate::args::NormalsArg;
-
-/// The command's inputs.
-pub struct EnergyArgs {
-    pub rest: PathBuf,
-    pub deformed: PathBuf,
-    pub thickness: f64,
-    pub young: f64,
-    pub poisson: f64,
-    pub rest_forms: Option<PathBuf>,
-    pub normals: NormalsArg,
-    pub json: bool,
-    pub gradient: Option<PathBuf>,
-}
+use crate::args::{EnergyArgs, NormalsArg};
 
 #[derive(Serialize)]
 struct EnergyReport {
