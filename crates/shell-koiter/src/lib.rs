@@ -45,6 +45,7 @@ pub mod environment;
 pub mod error;
 pub mod fundamental_forms;
 pub mod growth;
+pub mod hinge;
 pub mod koiter_energy;
 pub mod material;
 pub mod midedge;

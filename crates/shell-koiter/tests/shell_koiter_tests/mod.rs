@@ -4,4 +4,5 @@ mod director;
 mod dynamics;
 mod environment;
 mod growth;
+mod hinge;
 mod koiter_energy;
