@@ -22,6 +22,8 @@
 //!   assembly with a fixed pattern, sparse Cholesky with symbolic reuse and a
 //!   diagonal-shift fallback, and a Newton minimiser with line search.
 //!
+//! - [`sdf`]: signed distances of obstacles (plane, sphere, box, capsule,
+//!   sampled grid) with gradients and Hessians.
 //! - `record` (feature `record`): recordings of solver runs, a `Recorder`
 //!   trait with MCAP, OBJ-frame and (feature `rerun`) Rerun backends.
 //!
@@ -32,6 +34,8 @@
 //!   `mcap` and `serde_json` crates).
 //! - `rerun`: `record::RerunRecorder`, writing `.rrd` files with the Rerun
 //!   SDK (about 400 crates; implies `record`).
+//! - `serde`: scene-file obstacles (`sdf::ObstacleSpec`, `Deserialize` for
+//!   [`sdf::Obstacle`]).
 //! - `test-utils`: finite-difference checks and fixtures for tests.
 //!
 //! ## References
@@ -53,6 +57,7 @@ pub mod point_cloud;
 #[cfg(feature = "record")]
 pub mod record;
 pub mod sampling;
+pub mod sdf;
 pub mod tangent_plane;
 #[cfg(any(test, feature = "test-utils"))]
 pub mod testing;

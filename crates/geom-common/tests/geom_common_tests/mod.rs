@@ -7,3 +7,4 @@ mod mls;
 mod neighborhood;
 mod newton;
 mod sampling;
+mod sdf;
