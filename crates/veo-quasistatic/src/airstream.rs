@@ -163,9 +163,10 @@ pub fn surface_areas(volumes: &[f64], surface: &[bool]) -> DataResult<Vec<f64>> 
 
 /// Outward normals of surface points estimated from the cloud: n̂ᵢ is the
 /// unit vector from the centroid of the `k` nearest points of the whole
-/// cloud to xᵢ (the centroid lies inside the object near its boundary; on a
-/// flat face of a lattice this is the exact normal, on an edge the
-/// bisector). Interior points, and points whose centroid coincides with
+/// cloud to xᵢ (the centroid lies inside the object near its boundary). It
+/// is the exact normal of a flat face when the neighbours are symmetric
+/// about the normal line, e.g. complete distance shells of a lattice
+/// (k = 17 on a cubic lattice), and roughly the bisector on an edge. Interior points, and points whose centroid coincides with
 /// them, get a zero normal and so no air-stream force.
 pub fn estimate_normals(
     positions: &[Vector3<f64>],

@@ -225,7 +225,7 @@ impl Bar {
         (0..NUM_LOAD_CASES)
             .map(|k| {
                 let a = 0.03 + 0.16 * k as f64 / (NUM_LOAD_CASES - 1) as f64;
-                let (nozzle, direction) = if k % 2 == 0 {
+                let (nozzle, direction) = if k.is_multiple_of(2) {
                     (Vector3::new(a, 0.0, WIDTH / 2.0 + standoff), -Vector3::z())
                 } else {
                     (Vector3::new(a, WIDTH / 2.0 + standoff, 0.0), -Vector3::y())

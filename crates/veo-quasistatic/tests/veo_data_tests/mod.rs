@@ -1,0 +1,5 @@
+mod airstream;
+mod bar;
+mod data;
+mod metrics;
+mod warp;
