@@ -196,6 +196,10 @@ fn distances_at_known_points_are_exact() {
     assert!((cuboid.distance(&v(0.0, 0.0, 0.0)) + 1.0).abs() < tol);
     assert!((cuboid.distance(&v(0.5, 1.9, 0.0)) + 0.1).abs() < tol);
     assert_eq!(cuboid.gradient(&v(0.5, -1.9, 0.0)), v(0.0, -1.0, 0.0));
+    // Ties inside go to the lower axis, zero offsets to the + side.
+    let cube = Obstacle::cuboid(v(0.0, 0.0, 0.0), v(1.0, 1.0, 1.0)).unwrap();
+    assert_eq!(cube.gradient(&v(0.0, 0.0, 0.0)), v(1.0, 0.0, 0.0));
+    assert_eq!(cube.gradient(&v(0.0, -0.5, 0.5)), v(0.0, -1.0, 0.0));
 
     let capsule = Obstacle::capsule(v(0.0, 0.0, 0.0), v(0.0, 0.0, 2.0), 0.5).unwrap();
     assert!((capsule.distance(&v(3.0, 4.0, 1.0)) - 4.5).abs() < tol);
