@@ -207,6 +207,13 @@ impl Bar {
             .collect()
     }
 
+    /// The force on every point under load case `case` (areas from
+    /// [`Bar::areas`], the bar's exact normals).
+    pub fn forces(&self, case: &LoadCase) -> DataResult<Vec<Vector3<f64>>> {
+        case.stream
+            .forces(&self.positions, &self.normals, &self.areas())
+    }
+
     /// The 40 air-stream load cases, swept along the bar.
     ///
     /// Case k (0 ≤ k < 40) has its nozzle at x = 0.03 + 0.16 k/39 m, 30 mm

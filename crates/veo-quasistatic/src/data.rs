@@ -64,6 +64,17 @@ pub enum DataError {
         /// The coordinates.
         value: [f64; 3],
     },
+    /// A point of a cloud outside any frame (e.g. the clouds of a warp) has
+    /// a NaN or infinite coordinate.
+    #[error("point {point} of `{name}` is not finite: {value:?}")]
+    NonFinitePoint {
+        /// The cloud.
+        name: &'static str,
+        /// Point index.
+        point: usize,
+        /// The coordinates.
+        value: [f64; 3],
+    },
     /// A frame's force list does not have one force per point.
     #[error(
         "frame {frame} has forces for {found} points, the cloud has {expected} \

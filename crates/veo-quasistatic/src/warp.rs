@@ -75,16 +75,15 @@ impl Warp {
                 reason: "the warp needs at least one point and one neighbour",
             });
         }
-        for (what, cloud) in [("position", reference), ("target", deformed)] {
+        for (name, cloud) in [("reference", reference), ("deformed", deformed)] {
             if let Some((point, p)) = cloud
                 .iter()
                 .enumerate()
                 .find(|(_, p)| !p.iter().all(|c| c.is_finite()))
             {
-                return Err(DataError::NonFinite {
-                    frame: 0,
+                return Err(DataError::NonFinitePoint {
+                    name,
                     point,
-                    what,
                     value: [p.x, p.y, p.z],
                 });
             }

@@ -117,7 +117,11 @@ fn load_cases_sweep_the_bar_with_the_nominal_beam_forces() {
             -Vector3::y()
         };
         assert_eq!(s.direction, expected_dir);
-        let forces = s.forces(&bar.positions, &bar.normals, &areas).unwrap();
+        let forces = bar.forces(case).unwrap();
+        assert_eq!(
+            forces,
+            s.forces(&bar.positions, &bar.normals, &areas).unwrap()
+        );
         let total: Vector3<f64> = forces.iter().sum();
         let a = s.nozzle.x;
         let beam = 6.0 * 50e3 * second_moment * case.nominal_peak / (a * a * (3.0 * LENGTH - a));

@@ -121,6 +121,10 @@ fn bad_inputs_are_errors() {
     b[2].x = f64::NAN;
     assert!(matches!(
         Warp::new(&a, &b),
-        Err(DataError::NonFinite { point: 2, .. })
+        Err(DataError::NonFinitePoint {
+            name: "deformed",
+            point: 2,
+            ..
+        })
     ));
 }
