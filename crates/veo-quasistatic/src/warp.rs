@@ -154,29 +154,32 @@ pub(crate) fn nearest_sorted(
     k: usize,
 ) -> Vec<(f64, usize)> {
     let query: [f64; 3] = (*p).into();
-    let count = NonZeroUsize::new(k).expect("k > 0");
-    let radius2 = tree
+    let with_distances = |items: &mut dyn Iterator<Item = usize>| -> Vec<(f64, usize)> {
+        let mut found: Vec<(f64, usize)> = items.map(|s| ((p - points[s]).norm(), s)).collect();
+        found.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        found
+    };
+    // The k + 1 nearest settle the k nearest unless the k-th and the
+    // (k + 1)-th are (nearly) tied; only then is the ball of the k-th
+    // distance searched for every tied point.
+    let count = NonZeroUsize::new(k + 1).expect("k + 1 > 0");
+    let candidates = tree
         .query(&query)
         .nearest_n::<SquaredEuclidean<f64>>(count)
-        .execute()
-        .iter()
-        .map(|r| r.distance)
-        .fold(0.0, f64::max);
-    // The ball of the k-th distance, slightly enlarged against the tree's
-    // rounding, holds every point tied with the k-th.
-    let search = radius2 * (1.0 + 1e-10) + f64::MIN_POSITIVE;
-    let mut found: Vec<(f64, usize)> = tree
+        .execute();
+    let mut found = with_distances(&mut candidates.iter().map(|r| r.item as usize));
+    if found.len() <= k || found[k - 1].0 < found[k].0 * (1.0 - 1e-9) {
+        found.truncate(k);
+        return found;
+    }
+    let radius = found[k].0;
+    let search = radius * radius * (1.0 + 1e-8) + f64::MIN_POSITIVE;
+    let ball = tree
         .query(&query)
         .within::<SquaredEuclidean<f64>>(search)
         .unsorted()
-        .execute()
-        .into_iter()
-        .map(|r| {
-            let s = r.item as usize;
-            ((p - points[s]).norm(), s)
-        })
-        .collect();
-    found.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        .execute();
+    let mut found = with_distances(&mut ball.iter().map(|r| r.item as usize));
     found.truncate(k);
     found
 }

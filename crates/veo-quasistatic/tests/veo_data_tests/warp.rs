@@ -128,3 +128,26 @@ fn bad_inputs_are_errors() {
         })
     ));
 }
+
+#[test]
+fn ties_among_the_nearest_go_to_the_smaller_index() {
+    // The eight corners of a cube around the sample: all equidistant, K = 5
+    // takes corners 0..5, whose offsets (0, 0, s) average to s = 2.
+    let mut deformed = Vec::new();
+    for s in 0..8 {
+        let bit = |b: usize| if s & (1 << b) == 0 { -1.0 } else { 1.0 };
+        deformed.push(Vector3::new(bit(0), bit(1), bit(2)));
+    }
+    let reference: Vec<_> = deformed
+        .iter()
+        .enumerate()
+        .map(|(s, y)| y + Vector3::new(0.0, 0.0, s as f64))
+        .collect();
+    let warp = Warp::new(&reference, &deformed).unwrap();
+    assert_eq!(warp.warp(&Vector3::zeros()), Vector3::new(0.0, 0.0, 2.0));
+    // Reversing the order reverses the indices: corners 7..3 now average 5.
+    let (rev_ref, rev_def): (Vec<_>, Vec<_>) =
+        reference.iter().rev().zip(deformed.iter().rev()).unzip();
+    let warp = Warp::new(&rev_ref, &rev_def).unwrap();
+    assert_eq!(warp.warp(&Vector3::zeros()), Vector3::new(0.0, 0.0, 5.0));
+}
