@@ -522,3 +522,34 @@ fn plane_hessian_is_zero_and_gradient_is_unit_normal() {
     assert!((g - v(0.0, 0.6, 0.8)).norm() < 1e-15);
     assert_eq!(h, Matrix3::zeros());
 }
+
+#[test]
+fn rotated_shapes_have_rotated_fields() {
+    // φ'(Rp + t) = φ(p), ∇φ' = R∇φ, ∇²φ' = R∇²φRᵀ for the shapes whose
+    // parameters rotate (plane, sphere, capsule).
+    let rotation = nalgebra::Rotation3::from_scaled_axis(v(0.4, 0.9, -0.2));
+    let t = v(-0.3, 0.8, 0.1);
+    let motion = |p: &Vector3<f64>| rotation * p + t;
+    let mut rng = Pcg64::seed_from_u64(7);
+    for (name, shape) in shapes() {
+        let moved = match &shape {
+            Obstacle::Plane { point, normal } => Obstacle::plane(motion(point), rotation * normal),
+            Obstacle::Sphere { centre, radius } => Obstacle::sphere(motion(centre), *radius),
+            Obstacle::Capsule { a, b, radius } => Obstacle::capsule(motion(a), motion(b), *radius),
+            _ => continue,
+        }
+        .unwrap();
+        let r = rotation.matrix();
+        for _ in 0..100 {
+            let p = random_point(&mut rng, 1.5);
+            let (d, g, h) = shape.evaluate(&p);
+            let (d1, g1, h1) = moved.evaluate(&motion(&p));
+            assert!((d - d1).abs() < 1e-13, "{name}");
+            assert!((r * g - g1).norm() < 1e-9, "{name}");
+            assert!(
+                (r * h * r.transpose() - h1).norm() < 1e-9 * h.norm().max(1.0),
+                "{name}"
+            );
+        }
+    }
+}

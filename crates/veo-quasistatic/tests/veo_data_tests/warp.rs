@@ -151,3 +151,27 @@ fn ties_among_the_nearest_go_to_the_smaller_index() {
     let warp = Warp::new(&rev_ref, &rev_def).unwrap();
     assert_eq!(warp.warp(&Vector3::zeros()), Vector3::new(0.0, 0.0, 5.0));
 }
+
+#[test]
+fn the_warp_is_equivariant_under_rigid_motions_of_everything() {
+    // Moving both clouds and the sample by x ↦ Rx + t moves pᶜ the same
+    // way: distances, hence neighbours and weights, are unchanged.
+    let reference = random_cloud(120, 8);
+    let deformed: Vec<_> = reference
+        .iter()
+        .map(|x| x + Vector3::new(0.1 * x.y.sin(), 0.2 * x.z * x.x, -0.1 * x.x))
+        .collect();
+    let rotation = nalgebra::Rotation3::from_scaled_axis(Vector3::new(0.3, -1.1, 0.7));
+    let t = Vector3::new(2.0, -1.0, 0.5);
+    let motion = |p: &Vector3<f64>| rotation * p + t;
+    let warp = Warp::new(&reference, &deformed).unwrap();
+    let moved = Warp::new(
+        &reference.iter().map(motion).collect::<Vec<_>>(),
+        &deformed.iter().map(motion).collect::<Vec<_>>(),
+    )
+    .unwrap();
+    for p in random_cloud(100, 9) {
+        let expected = motion(&warp.warp(&p));
+        assert!((moved.warp(&motion(&p)) - expected).norm() < 1e-12);
+    }
+}
