@@ -207,6 +207,13 @@ impl Bar {
             .collect()
     }
 
+    /// The force on every point under load case `case` (areas from
+    /// [`Bar::areas`], the bar's exact normals).
+    pub fn forces(&self, case: &LoadCase) -> DataResult<Vec<Vector3<f64>>> {
+        case.stream
+            .forces(&self.positions, &self.normals, &self.areas())
+    }
+
     /// The 40 air-stream load cases, swept along the bar.
     ///
     /// Case k (0 ≤ k < 40) has its nozzle at x = 0.03 + 0.16 k/39 m, 30 mm
@@ -225,7 +232,7 @@ impl Bar {
         (0..NUM_LOAD_CASES)
             .map(|k| {
                 let a = 0.03 + 0.16 * k as f64 / (NUM_LOAD_CASES - 1) as f64;
-                let (nozzle, direction) = if k % 2 == 0 {
+                let (nozzle, direction) = if k.is_multiple_of(2) {
                     (Vector3::new(a, 0.0, WIDTH / 2.0 + standoff), -Vector3::z())
                 } else {
                     (Vector3::new(a, WIDTH / 2.0 + standoff, 0.0), -Vector3::y())
