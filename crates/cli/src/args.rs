@@ -55,6 +55,58 @@ pub enum Command {
               value_parser = clap::value_parser!(u64).range(1..))]
         every: u64,
     },
+    /// Draw figures of a recorded run from its `recording.mcap`: energies,
+    /// Newton iterations and line-search steps, residuals, losses.
+    Plot {
+        /// The run folder (holding `recording.mcap`).
+        run_dir: PathBuf,
+        /// Folder for the figures (default: RUN_DIR/plots).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Image formats, comma-separated.
+        #[arg(long, value_enum, value_delimiter = ',', default_value = "png")]
+        format: Vec<crate::plot::Format>,
+    },
+    /// Run a scene over a Cartesian grid of values: one resolved scene per
+    /// point, run in parallel here, a Slurm job-array script for a cluster,
+    /// and summary.csv.
+    Sweep {
+        /// The base scene (TOML).
+        scene: PathBuf,
+        /// A grid axis: a key path and its values, e.g.
+        /// `--grid material.young=1e5,1e6` (values are TOML, as for
+        /// `run --set`). Repeatable; every combination is run.
+        #[arg(long, required = true, value_name = "KEY.PATH=V1,V2,…")]
+        grid: Vec<String>,
+        /// Sweep folder (default: runs/<scene name>/sweep-<UTC timestamp>/).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Write into a sweep folder that already exists.
+        #[arg(long)]
+        force: bool,
+        /// Runs at a time (default: the number of cores).
+        #[arg(long, value_name = "N",
+              value_parser = clap::value_parser!(u32).range(1..))]
+        jobs: Option<u32>,
+        /// Only write the scenes, the Slurm script and the index.
+        #[arg(long)]
+        dry_run: bool,
+        /// Recordings of each run, as for `run --record`.
+        #[arg(
+            long,
+            value_enum,
+            value_delimiter = ',',
+            default_value = "mcap",
+            value_name = "BACKENDS"
+        )]
+        record: Vec<crate::recording::Backend>,
+    },
+    /// Rewrite summary.csv of a sweep folder from its runs' reports (after
+    /// running its Slurm array, say).
+    SweepSummary {
+        /// The sweep folder (holding sweep.json).
+        dir: PathBuf,
+    },
     /// Parse and check a scene without running it: keys, ranges, and the
     /// geometry it loads.
     Validate {

@@ -6,10 +6,13 @@
 mod args;
 mod experiments;
 mod mesh_info;
+mod plot;
+mod progress;
 mod recording;
 mod run;
 mod scene;
 mod shell_energy;
+mod sweep;
 
 use std::process::ExitCode;
 
@@ -20,6 +23,7 @@ use args::{Cli, Command, MeshCommand, ShellCommand};
 fn main() -> ExitCode {
     let cli = Cli::parse();
     init_logging(cli.verbose, cli.quiet);
+    progress::init(cli.quiet);
     match dispatch(cli.command) {
         Ok(code) => code,
         Err(err) => {
@@ -49,6 +53,29 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
             },
         ),
         Command::Validate { scene, overrides } => run::validate(&scene, &overrides),
+        Command::Plot {
+            run_dir,
+            out,
+            format,
+        } => plot::plot(&run_dir, out.as_deref(), &format),
+        Command::Sweep {
+            scene,
+            grid,
+            out,
+            force,
+            jobs,
+            dry_run,
+            record,
+        } => sweep::sweep(&sweep::SweepOptions {
+            scene: &scene,
+            grid: &grid,
+            out: out.as_deref(),
+            force,
+            jobs: jobs.map(|j| j as usize),
+            dry_run,
+            record: &record,
+        }),
+        Command::SweepSummary { dir } => sweep::summarize(&dir),
         Command::Mesh {
             command: MeshCommand::Info { file, json },
         } => mesh_info::mesh_info(&file, json),
@@ -69,7 +96,7 @@ fn init_logging(verbose: u8, quiet: bool) {
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(level));
     tracing_subscriber::fmt()
         .with_env_filter(filter)
-        .with_writer(std::io::stderr)
+        .with_writer(progress::LogWriter)
         .without_time()
         .init();
 }

@@ -24,6 +24,7 @@ use shell_koiter::growth::{self, RestForms, StereographicSphere};
 use shell_koiter::rest_state::rest_forms_of;
 use shell_koiter::{KoiterShell, StVK};
 
+use crate::progress::Progress;
 use crate::recording::{Interrupt, MESH_PATH, Recording};
 use crate::scene::ShellScene;
 use crate::scene::shell::{RestSpec, SolveMode};
@@ -115,6 +116,7 @@ pub fn run(
             let mut iterations = Vec::with_capacity(steps);
             let mut last = None;
             let mut done = 0;
+            let progress = Progress::new(steps as u64);
             for step in 0..steps {
                 if let Some((start, target)) = &start_forms {
                     let w = ((sim.time() + time.dt) / ramp).min(1.0);
@@ -144,11 +146,13 @@ pub fn run(
                 interrupted = interrupt.is_set();
                 let frame = done == steps || interrupted || log.recording.is_frame(done as u64);
                 log.step(done as u64, sim.time(), &r, frame.then(|| sim.positions()))?;
+                progress.step(sim.time(), done as u64);
                 last = Some(r);
                 if interrupted {
                     break;
                 }
             }
+            progress.finish();
             let last = last.expect("at least one step");
             json!({
                 "mode": "dynamic",
