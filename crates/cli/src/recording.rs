@@ -171,7 +171,9 @@ impl Interrupt {
             if flag.swap(true, Ordering::SeqCst) {
                 std::process::exit(130);
             }
-            eprintln!("interrupted: finishing the current step (ctrl-c again to abort)");
+            crate::progress::suspend(|| {
+                eprintln!("interrupted: finishing the current step (ctrl-c again to abort)");
+            });
         });
         if let Err(e) = installed {
             tracing::warn!("cannot handle ctrl-c ({e}); it will kill the run unrecorded");

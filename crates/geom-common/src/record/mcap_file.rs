@@ -242,9 +242,17 @@ fn nanoseconds(seconds: f64) -> u64 {
 }
 
 fn recording_error(path: &Path, e: mcap::McapError) -> Error {
+    // `McapError::Io` only says "I/O error …": its source says which
+    // (e.g. "No space left on device").
+    let mut message = e.to_string();
+    let mut source = std::error::Error::source(&e);
+    while let Some(cause) = source {
+        message = format!("{message}: {cause}");
+        source = cause.source();
+    }
     Error::Recording {
         path: path.to_owned(),
-        message: e.to_string(),
+        message,
     }
 }
 
