@@ -245,6 +245,30 @@ fn unknown_keys_and_bad_values_name_the_key_path() {
 }
 
 #[test]
+fn a_broken_base_scene_is_reported_as_such() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("sweep");
+    let scene = test_scene("malformed.toml");
+    let result = dreb(&[
+        "sweep",
+        scene.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--grid",
+        "material.young=1",
+        "--dry-run",
+    ]);
+    result.expect_code(1);
+    assert!(result.stderr.contains("invalid TOML"), "{}", result.stderr);
+    assert!(
+        !result.stderr.contains("--grid"),
+        "not the grid's fault: {}",
+        result.stderr
+    );
+    assert!(!out.exists());
+}
+
+#[test]
 fn an_existing_output_folder_needs_force() {
     let dir = tempfile::tempdir().unwrap();
     let err = sweep_error(

@@ -54,6 +54,9 @@ pub enum SweepError {
         /// The key path.
         key: String,
     },
+    /// The base scene itself does not load.
+    #[error("{0}")]
+    BaseScene(String),
     /// The scene rejects a grid key (unknown key, wrong type).
     #[error("--grid `{key}`: {message}")]
     InvalidKey {
@@ -299,11 +302,7 @@ fn check_axes(scene_file: &Path, axes: &[GridAxis]) -> Result<(), SweepError> {
         }
     }
     // A broken base scene is reported as is, not as a grid key's fault.
-    scene::load(scene_file, &[]).map_err(|e| SweepError::InvalidPoint {
-        index: 0,
-        point: "the base scene".into(),
-        message: format!("{e:#}"),
-    })?;
+    scene::load(scene_file, &[]).map_err(|e| SweepError::BaseScene(format!("{e:#}")))?;
     for axis in axes {
         let item = format!("{}={}", axis.key, axis.values[0]);
         scene::load(scene_file, &[item]).map_err(|e| SweepError::InvalidKey {
