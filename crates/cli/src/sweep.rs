@@ -563,7 +563,7 @@ fn write_summary(
         let status = match (&report, ran.get(&point.index)) {
             (Some(r), _) => r["status"].as_str().unwrap_or("unknown").to_string(),
             (None, Some(Ran { exit_code: Some(c) })) => format!("crashed (exit code {c})"),
-            (None, Some(Ran { exit_code: None })) => "killed".into(),
+            (None, Some(Ran { exit_code: None })) => "killed or not started".into(),
             (None, None) => "not run".into(),
         };
         let mut results = BTreeMap::new();
