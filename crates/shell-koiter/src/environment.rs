@@ -13,15 +13,23 @@ use nalgebra::{Vector2, Vector3};
 use crate::diffusion::{Diffusion, Source};
 use crate::dynamics::{ShellSimulation, StepReport};
 use crate::error::Result;
+use crate::error::ShellError;
 use crate::growth::{
-    Bilayer, FaceMoisture, MachineDirection, RestForms, bilayer_swelling, linear_swelling,
-    machine_direction_swelling,
+    Bilayer, FaceMoisture, MachineDirection, RestForms, bilayer_swelling, isotropic_swelling,
+    linear_swelling, machine_direction_swelling,
 };
 use crate::material::StVK;
 
 /// How moisture changes the rest forms (thesis §2.3).
 #[derive(Debug, Clone, PartialEq)]
 pub enum SwellingLaw {
+    /// Isotropic swelling uniform through the thickness from the mean
+    /// m̄ = (m⁺ + m⁻)/2: ā = (1 + m̄μ)² a⁰, b̄ = b⁰ (heat-shrinking plastic has
+    /// μ < 0).
+    Isotropic {
+        /// Expansion coefficient μ.
+        mu: f64,
+    },
     /// Linear differential swelling with coefficient μ.
     Linear {
         /// Swelling coefficient μ.
@@ -48,6 +56,7 @@ impl SwellingLaw {
         thickness: &[f64],
     ) -> Result<RestForms> {
         match self {
+            SwellingLaw::Isotropic { mu } => isotropic_swelling(reference, moisture, *mu),
             SwellingLaw::Linear { mu } => linear_swelling(reference, moisture, *mu, thickness),
             SwellingLaw::Bilayer(c) => bilayer_swelling(reference, moisture, *c, thickness),
             SwellingLaw::MachineDirection {
@@ -64,12 +73,143 @@ impl SwellingLaw {
     }
 }
 
+/// Swelling laws assigned per face: face f follows `laws[face_law[f]]`
+/// (ribs of a different material, say). A single law applies everywhere.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FaceSwelling {
+    laws: Vec<SwellingLaw>,
+    /// Per face, the index of its law; `None` when there is one law.
+    face_law: Option<Vec<usize>>,
+}
+
+impl From<SwellingLaw> for FaceSwelling {
+    fn from(law: SwellingLaw) -> Self {
+        Self {
+            laws: vec![law],
+            face_law: None,
+        }
+    }
+}
+
+impl FaceSwelling {
+    /// Face f follows `laws[face_law[f]]`.
+    ///
+    /// # Errors
+    /// [`ShellError::IndexOutOfRange`] (`face_law`) naming a law that does
+    /// not exist. A machine-direction law keeps its `directions` for the
+    /// whole mesh (indexed by face).
+    pub fn try_new(laws: Vec<SwellingLaw>, face_law: Vec<usize>) -> Result<Self> {
+        if let Some(&index) = face_law.iter().find(|&&l| l >= laws.len()) {
+            return Err(ShellError::IndexOutOfRange {
+                name: "face_law".into(),
+                index,
+                len: laws.len(),
+            });
+        }
+        Ok(Self {
+            laws,
+            face_law: Some(face_law),
+        })
+    }
+
+    /// The rest forms for per-face `moisture`: each law is evaluated on
+    /// its own faces only, so a swelling factor that is out of range
+    /// somewhere else does not matter.
+    pub fn rest_forms(
+        &self,
+        reference: &RestForms,
+        moisture: &FaceMoisture,
+        thickness: &[f64],
+    ) -> Result<RestForms> {
+        let Some(face_law) = &self.face_law else {
+            return self.laws[0].rest_forms(reference, moisture, thickness);
+        };
+        let n = reference.num_faces();
+        crate::checks::check_len("face_law", face_law.len(), n)?;
+        let mut a_bar = reference.a_bar().to_vec();
+        let mut b_bar = reference.b_bar().to_vec();
+        for (index, law) in self.laws.iter().enumerate() {
+            let faces: Vec<usize> = (0..n).filter(|&f| face_law[f] == index).collect();
+            if faces.is_empty() {
+                continue;
+            }
+            let pick = |x: &[f64]| faces.iter().map(|&f| x[f]).collect::<Vec<_>>();
+            let sub_reference = RestForms::try_new(
+                faces.iter().map(|&f| reference.a_bar()[f]).collect(),
+                faces.iter().map(|&f| reference.b_bar()[f]).collect(),
+            )?;
+            let sub_moisture =
+                FaceMoisture::from_faces(pick(moisture.plus()), pick(moisture.minus()))?;
+            let sub_law = match law {
+                SwellingLaw::MachineDirection {
+                    coefficients,
+                    directions,
+                } => {
+                    crate::checks::check_len("directions", directions.len(), n)?;
+                    SwellingLaw::MachineDirection {
+                        coefficients: *coefficients,
+                        directions: faces.iter().map(|&f| directions[f]).collect(),
+                    }
+                }
+                other => other.clone(),
+            };
+            let forms = sub_law
+                .rest_forms(&sub_reference, &sub_moisture, &pick(thickness))
+                .map_err(|e| renumber_face(e, &faces))?;
+            for (k, &f) in faces.iter().enumerate() {
+                a_bar[f] = forms.a_bar()[k];
+                b_bar[f] = forms.b_bar()[k];
+            }
+        }
+        RestForms::try_new(a_bar, b_bar)
+    }
+}
+
+/// An error about face `k` of a subset, renamed to the mesh face `faces[k]`.
+fn renumber_face(error: ShellError, faces: &[usize]) -> ShellError {
+    match error {
+        ShellError::SwellingFactorNotPositive {
+            face,
+            factor_name,
+            factor,
+        } => ShellError::SwellingFactorNotPositive {
+            face: faces[face],
+            factor_name,
+            factor,
+        },
+        ShellError::InvalidValue {
+            name,
+            index,
+            value,
+            reason,
+        } if index < faces.len() => ShellError::InvalidValue {
+            name,
+            index: faces[index],
+            value,
+            reason,
+        },
+        ShellError::RestMetricNotSpd { face, a_bar } if face < faces.len() => {
+            ShellError::RestMetricNotSpd {
+                face: faces[face],
+                a_bar,
+            }
+        }
+        ShellError::RestCurvatureInvalid { face, b_bar } if face < faces.len() => {
+            ShellError::RestCurvatureInvalid {
+                face: faces[face],
+                b_bar,
+            }
+        }
+        other => other,
+    }
+}
+
 /// A shell whose rest state follows a diffusing moisture or heat field.
 pub struct EnvironmentalShell {
     sim: ShellSimulation,
     diffusion: Diffusion,
     reference: RestForms,
-    law: SwellingLaw,
+    swelling: FaceSwelling,
     thickness: Vec<f64>,
     material: Vec<StVK>,
     sources: Vec<Source>,
@@ -87,7 +227,7 @@ impl EnvironmentalShell {
         sim: ShellSimulation,
         diffusion: Diffusion,
         reference: RestForms,
-        law: SwellingLaw,
+        swelling: impl Into<FaceSwelling>,
         thickness: Vec<f64>,
         material: Vec<StVK>,
         sources: Vec<Source>,
@@ -97,7 +237,7 @@ impl EnvironmentalShell {
             sim,
             diffusion,
             reference,
-            law,
+            swelling: swelling.into(),
             thickness,
             material,
             sources,
@@ -115,6 +255,43 @@ impl EnvironmentalShell {
         &self.diffusion
     }
 
+    /// The moisture or heat field, to set initial values or per-face
+    /// diffusivities.
+    pub fn diffusion_mut(&mut self) -> &mut Diffusion {
+        &mut self.diffusion
+    }
+
+    /// The mechanics, to change options between steps.
+    pub fn simulation_mut(&mut self) -> &mut ShellSimulation {
+        &mut self.sim
+    }
+
+    /// The rest forms for the current moisture, without stepping (the rest
+    /// state the first step starts from when the initial moisture is not 0).
+    ///
+    /// # Errors
+    /// As [`FaceSwelling::rest_forms`].
+    pub fn current_rest_forms(&self) -> Result<RestForms> {
+        let averages = self.diffusion.face_averages();
+        let moisture = FaceMoisture::from_faces(averages.top, averages.bottom)?;
+        self.swelling
+            .rest_forms(&self.reference, &moisture, &self.thickness)
+    }
+
+    /// Applies [`current_rest_forms`](Self::current_rest_forms) to the
+    /// mechanics and the diffusion without stepping.
+    ///
+    /// # Errors
+    /// As [`FaceSwelling::rest_forms`] and [`ShellRestState::try_new`](crate::ShellRestState::try_new).
+    pub fn sync_rest_state(&mut self) -> Result<()> {
+        let forms = self.current_rest_forms()?;
+        self.diffusion
+            .set_rest_forms(forms.a_bar(), &self.thickness)?;
+        let rest = forms.into_rest_state(self.thickness.clone(), self.material.clone())?;
+        self.sim.set_rest_state(rest, self.update_masses);
+        Ok(())
+    }
+
     /// Diffuse, rebuild the rest state, step the mechanics.
     pub fn step(&mut self, dt: f64) -> Result<StepReport> {
         let positions: Vec<Vector3<f64>> = self
@@ -126,15 +303,7 @@ impl EnvironmentalShell {
         // Heat sources measure distances from the current shape.
         self.diffusion.set_positions(&positions)?;
         self.diffusion.step(dt, &self.sources, self.sim.time())?;
-        let averages = self.diffusion.face_averages();
-        let moisture = FaceMoisture::from_faces(averages.top, averages.bottom)?;
-        let forms = self
-            .law
-            .rest_forms(&self.reference, &moisture, &self.thickness)?;
-        self.diffusion
-            .set_rest_forms(forms.a_bar(), &self.thickness)?;
-        let rest = forms.into_rest_state(self.thickness.clone(), self.material.clone())?;
-        self.sim.set_rest_state(rest, self.update_masses);
+        self.sync_rest_state()?;
         self.sim.step(dt)
     }
 

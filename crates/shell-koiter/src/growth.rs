@@ -11,6 +11,8 @@
 //! | no growth, ā = a⁰, b̄ = b⁰ | [`RestForms::no_growth`] | §2.3 |
 //! | fields in (x, y) pulled back, ā = Tᵀā^{xy}T | [`pullback`] | §2.3 "Pullback Forms" |
 //! | ā = e^{2s} a⁰ | [`isotropic_growth`] | §2.3 "Isotropic Growth" |
+//! | ā = (1 + m̄μ)² a⁰ from mean moisture or heat | [`isotropic_swelling`] | §2.3 "Isotropic Growth" |
+//! | radial metric dρ² + φ(ρ)²dθ² of constant K on a disk | [`RadialMetric`] | §2.7.2 "Radial Swelling of Disk" |
 //! | moisture linear through the thickness | [`linear_swelling`] | §2.3 "Linear Differential Swelling" |
 //! | bilayer, piecewise-constant moisture | [`bilayer_swelling`] | §2.3 "Piecewise Constant Differential Swelling" |
 //! | anisotropic swelling along fibres | [`machine_direction_swelling`] | §2.3 "… with Machine Direction" |
@@ -357,6 +359,75 @@ impl StereographicSphere {
     }
 }
 
+/// A radially varying rest metric of constant Gaussian curvature K on a flat
+/// (punctured) disk centred at the origin, after the non-Euclidean plates of
+/// Sharon and Efrati (thesis §2.7.2, "Radial Swelling of Disk", Fig. 2.8).
+///
+/// In polar coordinates (ρ, θ) the metric is ā = dρ² + φ(ρ)² dθ²: radial
+/// lengths keep their rest value and circles of radius ρ take the length
+/// 2π φ(ρ). Its Gaussian curvature is K = −φ''/φ (the formula for a
+/// geodesic polar metric), so φ(ρ) = sin(√K ρ)/√K for K > 0 (circles shorter
+/// than 2πρ: the rim shrinks relative to the centre, a spherical cap of
+/// radius 1/√K), φ = ρ for K = 0 and φ(ρ) = sinh(√−K ρ)/√−K for K < 0 (the
+/// rim grows: saddles and wavy edges). Pulled back to (x, y),
+/// ā^{xy} = ρ̂ρ̂ᵀ + (φ/ρ)² θ̂θ̂ᵀ, which tends to I at the centre; b̄ = 0, so the
+/// flat state is an unstable equilibrium that a perturbation must break.
+/// The thesis does not give its two profiles; this family has one
+/// parameter K per disk and an exact curvature to measure against.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RadialMetric {
+    /// The prescribed Gaussian curvature K.
+    pub gaussian_curvature: f64,
+}
+
+impl RadialMetric {
+    /// φ(ρ)/ρ, evaluated without cancellation near ρ = 0.
+    pub fn circle_ratio(&self, rho: f64) -> f64 {
+        let k = self.gaussian_curvature;
+        let x2 = k.abs() * rho * rho;
+        if x2 < 1e-6 {
+            // sin x / x = 1 − x²/6 + x⁴/120, sinh x / x = 1 + x²/6 + x⁴/120.
+            return 1.0 - k * rho * rho / 6.0 + x2 * x2 / 120.0;
+        }
+        let x = x2.sqrt();
+        if k > 0.0 { x.sin() / x } else { x.sinh() / x }
+    }
+
+    /// ā^{xy} at `p`.
+    pub fn metric_xy(&self, p: Vector2<f64>) -> Matrix2<f64> {
+        let rho = p.norm();
+        if rho == 0.0 {
+            return Matrix2::identity();
+        }
+        let radial = p / rho;
+        let ratio = self.circle_ratio(rho);
+        let tangential = Vector2::new(-radial.y, radial.x);
+        radial * radial.transpose() + tangential * tangential.transpose() * (ratio * ratio)
+    }
+
+    /// The rest forms of a flat `mesh` centred at the origin.
+    ///
+    /// Fails with [`ShellError::InvalidParameter`] if K is not finite or
+    /// some face centroid lies at √K ρ ≥ π, where φ vanishes (K > 0: the
+    /// disk would cover more than the sphere), and as [`pullback`].
+    pub fn rest_forms(&self, mesh: &TriMesh) -> Result<RestForms> {
+        let k = self.gaussian_curvature;
+        let reach = mesh
+            .positions()
+            .iter()
+            .map(|p| p.xy().norm())
+            .fold(0.0, f64::max);
+        if !k.is_finite() || (k > 0.0 && k.sqrt() * reach >= std::f64::consts::PI) {
+            return Err(ShellError::InvalidParameter {
+                name: "gaussian_curvature".into(),
+                value: k,
+                reason: "must be finite, with √K · (largest radius) < π",
+            });
+        }
+        pullback(mesh, |p| self.metric_xy(p), zero_xy)
+    }
+}
+
 /// Isotropic growth uniform through the thickness: ā = e^{2s} a⁰, b̄ = b⁰
 /// for a per-face conformal factor s (thesis §2.3, "Isotropic Growth");
 /// s > 0 grows, s < 0 shrinks.
@@ -373,6 +444,34 @@ pub fn isotropic_growth(reference: &RestForms, s: &[f64]) -> Result<RestForms> {
         .zip(s)
         .map(|(a0, &s)| a0 * (2.0 * s).exp())
         .collect();
+    RestForms::try_new(a_bar, reference.b_bar.clone())
+}
+
+/// Isotropic swelling uniform through the thickness from the mean moisture
+/// (or temperature) m̄ = (m⁺ + m⁻)/2 of each face: ā = (1 + m̄μ)² a⁰,
+/// b̄ = b⁰ — [`isotropic_growth`] with e^s = 1 + m̄μ (thesis §2.3,
+/// "Isotropic Growth": plastic shrinking when heated has μ < 0).
+///
+/// Fails with [`ShellError::InvalidValue`] (`mu`) for a non-finite μ,
+/// [`ShellError::FieldLength`] (`moisture`) for the wrong number of faces and
+/// [`ShellError::SwellingFactorNotPositive`] if 1 + m̄μ ≤ 0 on a face.
+pub fn isotropic_swelling(
+    reference: &RestForms,
+    moisture: &FaceMoisture,
+    mu: f64,
+) -> Result<RestForms> {
+    check_finite("mu", &[mu])?;
+    check_len("moisture", moisture.num_faces(), reference.num_faces())?;
+    let a_bar = reference
+        .a_bar
+        .iter()
+        .enumerate()
+        .map(|(face, a0)| {
+            let mean = 0.5 * (moisture.plus[face] + moisture.minus[face]);
+            let factor = swelling_factor(mean, mu, face, "1 + m̄μ")?;
+            Ok(a0 * (factor * factor))
+        })
+        .collect::<Result<Vec<_>>>()?;
     RestForms::try_new(a_bar, reference.b_bar.clone())
 }
 

@@ -9,6 +9,12 @@
 //! (and its displacement field) every `--every` steps and at the last step;
 //! in static mode step 1 is the equilibrium. Ctrl-c ends a dynamic run after
 //! the current step.
+//!
+//! With an `[environment]`, every step diffuses moisture or heat and swells
+//! the rest state first ([`environment`]); the run also records the field on
+//! the mesh and its time series, and writes `environment.csv`.
+
+pub mod environment;
 
 use std::path::Path;
 
@@ -20,7 +26,8 @@ use nalgebra::{Vector2, Vector3};
 use rand::{Rng, SeedableRng};
 use serde_json::{Value, json};
 use shell_koiter::dynamics::{ShellOptions, ShellSimulation, StepReport};
-use shell_koiter::growth::{self, RestForms, StereographicSphere};
+use shell_koiter::environment::EnvironmentalShell;
+use shell_koiter::growth::{self, RadialMetric, RestForms, StereographicSphere};
 use shell_koiter::rest_state::rest_forms_of;
 use shell_koiter::{KoiterShell, StVK};
 
@@ -59,14 +66,21 @@ pub fn run(
     io::write_mesh(out.join("rest.obj"), &mesh)?;
     forms.write_json(out.join("rest_forms.json"))?;
     let m = &scene.material;
-    let thickness = vec![m.thickness; n];
-    let material = vec![StVK::new(m.young, m.poisson); n];
+    let env_fields = scene
+        .environment
+        .as_ref()
+        .map(|spec| environment::face_fields(spec, m, &mesh));
+    let (thickness, material) = match &env_fields {
+        Some(f) => (f.thickness.clone(), f.material.clone()),
+        None => (vec![m.thickness; n], vec![StVK::new(m.young, m.poisson); n]),
+    };
     let ramp = scene.solve.rest_ramp_time;
     let start_forms = if scene.solve.mode == SolveMode::Dynamic && ramp > 0.0 {
         Some((RestForms::no_growth(&mesh, scene.normals)?, forms.clone()))
     } else {
         None
     };
+    let reference = forms.clone();
     let rest = match &start_forms {
         Some((start, _)) => start.clone(),
         None => forms,
@@ -96,8 +110,15 @@ pub fn run(
     };
     let energy = KoiterShell::new(&mesh, rest, scene.normals)
         .with_bending_hessian(scene.solve.bending_hessian);
-    let mut sim =
+    let sim =
         ShellSimulation::try_new(mesh.clone(), energy, initial, &scene.pins.vertices, options)?;
+    let mut driver = match (&scene.environment, &env_fields) {
+        (Some(spec), Some(fields)) => Driver::Environment(
+            Box::new(environment::build(spec, fields, sim, &mesh, reference)?),
+            environment::EnvironmentLog::new(spec.quantity.name()),
+        ),
+        _ => Driver::Plain(sim),
+    };
 
     let rest_positions = mesh.flat_positions();
     let mut log = StateLogger {
@@ -105,7 +126,10 @@ pub fn run(
         mesh: &mesh,
         rest: &rest_positions,
     };
-    log.initial(sim.positions(), &scene.pins.vertices)?;
+    log.initial(driver.sim().positions(), &scene.pins.vertices)?;
+    if let Driver::Environment(shell, env_log) = &mut driver {
+        log.environment(shell, env_log, true)?;
+    }
     let mut interrupted = false;
 
     let clock = std::time::Instant::now();
@@ -116,7 +140,7 @@ pub fn run(
             let mut last = None;
             let mut done = 0;
             for step in 0..steps {
-                if let Some((start, target)) = &start_forms {
+                if let (Some((start, target)), Driver::Plain(sim)) = (&start_forms, &mut driver) {
                     let w = ((sim.time() + time.dt) / ramp).min(1.0);
                     let blended = blend(start, target, w)?;
                     // Growth changes the mass with the rest area.
@@ -125,16 +149,19 @@ pub fn run(
                         true,
                     );
                 }
-                let r = match sim.step(time.dt) {
+                let r = match driver.step(time.dt) {
                     Ok(r) => r,
                     Err(e) => {
                         // Keep the last good state: a failed step leaves the
                         // simulation where it was.
                         let last_good = out.join("last_good.obj");
-                        write_shape(&mesh, sim.positions(), &last_good)?;
+                        write_shape(&mesh, driver.sim().positions(), &last_good)?;
+                        if let Driver::Environment(_, env_log) = &driver {
+                            env_log.write_csv(&out.join("environment.csv"))?;
+                        }
                         return Err(anyhow::Error::new(e).context(format!(
                             "time step {step} (t = {:.6e} s); the state before it is in {}",
-                            sim.time(),
+                            driver.sim().time(),
                             last_good.display()
                         )));
                     }
@@ -143,7 +170,11 @@ pub fn run(
                 done = step + 1;
                 interrupted = interrupt.is_set();
                 let frame = done == steps || interrupted || log.recording.is_frame(done as u64);
+                let sim = driver.sim();
                 log.step(done as u64, sim.time(), &r, frame.then(|| sim.positions()))?;
+                if let Driver::Environment(shell, env_log) = &mut driver {
+                    log.environment(shell, env_log, frame)?;
+                }
                 last = Some(r);
                 if interrupted {
                     break;
@@ -155,7 +186,7 @@ pub fn run(
                 "steps": steps,
                 "steps_done": done,
                 "dt": time.dt,
-                "simulated_time": sim.time(),
+                "simulated_time": driver.sim().time(),
                 "newton_iterations_total": iterations.iter().sum::<usize>(),
                 "newton_iterations_max": iterations.iter().max(),
                 "wall_time_per_step_seconds": clock.elapsed().as_secs_f64() / done.max(1) as f64,
@@ -163,6 +194,9 @@ pub fn run(
             })
         }
         _ => {
+            let Driver::Plain(sim) = &mut driver else {
+                unreachable!("scene checks allow [environment] in dynamic mode only")
+            };
             let r = sim.solve_static().context("static solve")?;
             log.step(1, sim.time(), &r, Some(sim.positions()))?;
             json!({
@@ -173,15 +207,45 @@ pub fn run(
         }
     };
 
-    let deformed = write_shape(&mesh, sim.positions(), &out.join("final.obj"))?;
+    let deformed = write_shape(&mesh, driver.sim().positions(), &out.join("final.obj"))?;
+    let analysis = match &driver {
+        Driver::Environment(_, env_log) => {
+            env_log.write_csv(&out.join("environment.csv"))?;
+            json!({ "environment": env_log.summary() })
+        }
+        Driver::Plain(_) => analysis(scene, &mesh, &deformed),
+    };
     Ok(Solved {
         result: json!({
             "solver": solver,
             "perturbation": amplitude,
-            "analysis": analysis(scene, &mesh, &deformed),
+            "analysis": analysis,
         }),
         interrupted,
     })
+}
+
+/// What advances the shell: the plain simulation, or one coupled to an
+/// environment (with its time series).
+enum Driver {
+    Plain(ShellSimulation),
+    Environment(Box<EnvironmentalShell>, environment::EnvironmentLog),
+}
+
+impl Driver {
+    fn sim(&self) -> &ShellSimulation {
+        match self {
+            Driver::Plain(sim) => sim,
+            Driver::Environment(shell, _) => shell.simulation(),
+        }
+    }
+
+    fn step(&mut self, dt: f64) -> shell_koiter::Result<StepReport> {
+        match self {
+            Driver::Plain(sim) => sim.step(dt),
+            Driver::Environment(shell, _) => shell.step(dt),
+        }
+    }
 }
 
 /// Logs the shell's states into the run's recording.
@@ -218,6 +282,27 @@ impl StateLogger<'_> {
             self.shape(x)?;
         }
         self.recording.flush(x.is_some())
+    }
+
+    /// The environment's scalars at the current time, and its fields on the
+    /// mesh if `frame` (the mesh was just logged); flushed like a step.
+    fn environment(
+        &mut self,
+        shell: &EnvironmentalShell,
+        env_log: &mut environment::EnvironmentLog,
+        frame: bool,
+    ) -> Result<()> {
+        let scalars = env_log.sample(shell)?;
+        let named: Vec<(&str, f64)> = scalars.iter().map(|(k, v)| (k.as_str(), *v)).collect();
+        let recorder = self.recording.recorder();
+        recorder.log_scalars(&named)?;
+        if frame {
+            let (fields, range) = env_log.fields(shell);
+            for (name, values) in &fields {
+                recorder.log_scalar_field(MESH_PATH, name, values, range)?;
+            }
+        }
+        self.recording.flush(frame)
     }
 
     /// The mesh at `x` coloured by its displacement from the rest mesh.
@@ -279,6 +364,10 @@ fn rest_forms(scene: &ShellScene, mesh: &TriMesh) -> Result<RestForms> {
             growth::cylinder_curvature_xy(*curvature, Vector2::from(*direction)),
         )?,
         RestSpec::Sphere { radius } => StereographicSphere { radius: *radius }.rest_forms(mesh)?,
+        RestSpec::Radial { gaussian_curvature } => RadialMetric {
+            gaussian_curvature: *gaussian_curvature,
+        }
+        .rest_forms(mesh)?,
         RestSpec::File { path } => RestForms::read_json(path, mesh.num_faces())?,
     })
 }
@@ -386,6 +475,51 @@ fn analysis(scene: &ShellScene, rest: &TriMesh, deformed: &TriMesh) -> Value {
                 "interior_faces": count,
             })
         }
+        RestSpec::Radial { gaussian_curvature } => {
+            let (mean, count) = interior_gaussian_curvature(deformed);
+            json!({
+                "exact": "constant Gaussian curvature",
+                "gaussian_curvature": gaussian_curvature,
+                "interior_gaussian_curvature": mean,
+                "interior_vertices": count,
+            })
+        }
         RestSpec::Mesh | RestSpec::File { .. } => Value::Null,
     }
+}
+
+/// The mean angle-defect Gaussian curvature Σ(2π − Σθ) / Σ A/3 over the
+/// vertices off the boundary and not next to it, and their number.
+fn interior_gaussian_curvature(shape: &TriMesh) -> (f64, usize) {
+    let topo = shape.topology();
+    let x = shape.positions();
+    let mut near_boundary = vec![false; shape.num_vertices()];
+    for (e, &[a, b]) in topo.edges().iter().enumerate() {
+        if topo.is_boundary_edge(e) {
+            for v in [a, b] {
+                near_boundary[v] = true;
+                for &w in topo.vertex_neighbours(v) {
+                    near_boundary[w] = true;
+                }
+            }
+        }
+    }
+    let mut angle = vec![0.0; x.len()];
+    let mut area = vec![0.0; x.len()];
+    for (f, face) in shape.faces().iter().enumerate() {
+        for c in 0..3 {
+            let (v, p, q) = (face[c], face[(c + 1) % 3], face[(c + 2) % 3]);
+            angle[v] += (x[p] - x[v]).angle(&(x[q] - x[v]));
+            area[v] += shape.face_area(f) / 3.0;
+        }
+    }
+    let (mut defect, mut total_area, mut count) = (0.0, 0.0, 0);
+    for v in 0..x.len() {
+        if !near_boundary[v] && area[v] > 0.0 {
+            defect += std::f64::consts::TAU - angle[v];
+            total_area += area[v];
+            count += 1;
+        }
+    }
+    (defect / total_area.max(f64::MIN_POSITIVE), count)
 }

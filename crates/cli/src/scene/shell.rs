@@ -1,5 +1,7 @@
 //! `kind = "shell"`: the discrete Koiter shell (thesis chapter 2).
 
+pub mod environment;
+
 use std::path::{Path, PathBuf};
 
 use anyhow::{Result, bail};
@@ -7,6 +9,7 @@ use serde::{Deserialize, Serialize};
 
 use super::time::TimeStepping;
 use super::{Geometry, MeshSource, check};
+use environment::{EnvironmentSpec, RegionSpec, SourceSpec};
 
 /// A shell scene.
 #[derive(Debug, Clone, Deserialize, Serialize)]
@@ -30,6 +33,9 @@ pub struct ShellScene {
     /// `[pins]`: vertices held fixed.
     #[serde(default)]
     pub pins: Pins,
+    /// `[environment]`: moisture or heat that swells the rest state
+    /// (dynamic solves only).
+    pub environment: Option<EnvironmentSpec>,
 }
 
 /// `[material]` of a shell: homogeneous thickness and St.Venant–Kirchhoff
@@ -77,6 +83,12 @@ pub enum RestSpec {
     Sphere {
         /// Sphere radius R.
         radius: f64,
+    },
+    /// The radial metric dρ² + φ(ρ)² dθ² of constant Gaussian curvature K
+    /// on a flat disk centred at the origin, b̄ = 0 (Sharon–Efrati).
+    Radial {
+        /// Gaussian curvature K.
+        gaussian_curvature: f64,
     },
     /// Per-face ā, b̄ from a JSON file.
     File {
@@ -197,6 +209,11 @@ impl ShellScene {
                 }
             }
             RestSpec::Sphere { radius } => check::positive("rest.radius", *radius)?,
+            RestSpec::Radial { gaussian_curvature } => {
+                if !gaussian_curvature.is_finite() {
+                    bail!("key `rest.gaussian_curvature` = {gaussian_curvature}: must be finite");
+                }
+            }
         }
         let s = &self.solve;
         if !s.gravity.iter().all(|g| g.is_finite()) {
@@ -213,6 +230,18 @@ impl ShellScene {
         check::in_half_open("solve.rest_ramp_time", s.rest_ramp_time, 0.0, f64::INFINITY)?;
         if let Some(p) = s.perturbation {
             check::in_half_open("solve.perturbation", p, 0.0, 0.1)?;
+        }
+        if let Some(env) = &self.environment {
+            if s.mode != SolveMode::Dynamic {
+                bail!("an [environment] needs `solve.mode = \"dynamic\"`");
+            }
+            if s.rest_ramp_time > 0.0 {
+                bail!(
+                    "key `solve.rest_ramp_time` must be 0 with an [environment] \
+                     (the environment drives the rest state)"
+                );
+            }
+            env.check()?;
         }
         match (s.mode, &self.time) {
             (SolveMode::Dynamic, None) => {
@@ -237,6 +266,30 @@ impl ShellScene {
                 "key `pins.vertices` names vertex {v}, but the mesh has {} vertices",
                 mesh.num_vertices()
             );
+        }
+        if let Some(env) = &self.environment {
+            let (nv, nf) = (mesh.num_vertices(), mesh.num_faces());
+            let regions = env
+                .regions
+                .iter()
+                .enumerate()
+                .map(|(i, r)| (format!("environment.regions[{i}].region"), &r.region));
+            let sources = env.sources.iter().enumerate().filter_map(|(i, s)| match s {
+                SourceSpec::Flux { region, .. } | SourceSpec::Exchange { region, .. } => {
+                    Some((format!("environment.sources[{i}].region"), region))
+                }
+                SourceSpec::Heat { .. } => None,
+            });
+            for (key, region) in regions.chain(sources) {
+                let (list, len, what) = match region {
+                    RegionSpec::Faces { list } => (list, nf, "faces"),
+                    RegionSpec::Vertices { list } => (list, nv, "vertices"),
+                    _ => continue,
+                };
+                if let Some(&i) = list.iter().find(|&&i| i >= len) {
+                    bail!("key `{key}.list` names index {i}, but the mesh has {len} {what}");
+                }
+            }
         }
         Ok(Geometry::Mesh(Box::new(mesh)))
     }

@@ -133,6 +133,8 @@ pub(crate) struct ElementMatrices<'a> {
     pub dofs: &'a [[usize; 6]],
     pub faces: &'a [FaceGeometry],
     pub kind: Kind<'a>,
+    /// Per-face factor of the stiffness (relative diffusivity D_f / D).
+    pub diffusivity: &'a [f64],
 }
 
 impl ElementMatrices<'_> {
@@ -140,7 +142,7 @@ impl ElementMatrices<'_> {
         let face = &self.faces[e];
         match self.kind {
             Kind::Mass => mass_of(face),
-            Kind::Stiffness => stiffness_of(face),
+            Kind::Stiffness => stiffness_of(face) * self.diffusivity[e],
             Kind::Exchange(rates) => {
                 let p = face_mass(face.area);
                 let [top, bottom] = rates[e];

@@ -74,6 +74,8 @@ pub struct Diffusion {
     dofs: Vec<[usize; 6]>,
     geometry: Vec<FaceGeometry>,
     coefficient: f64,
+    /// Per-face D_f / D.
+    diffusivity: Vec<f64>,
     /// m⁺ for every vertex, then m⁻.
     values: Vec<f64>,
     /// ∫ ψ_d dV of every global unknown.
@@ -132,6 +134,7 @@ impl Diffusion {
         }
         let nv = mesh.num_vertices();
         let faces = mesh.faces().to_vec();
+        let faces_len = faces.len();
         let geometry = face_geometry(a_bar, thickness, faces.len())?;
         let dofs: Vec<[usize; 6]> = faces
             .iter()
@@ -149,6 +152,7 @@ impl Diffusion {
             dofs: &dofs,
             faces: &geometry,
             kind: Kind::Mass,
+            diffusivity: &[],
         };
         let pattern = HessianPattern::with_removed_dofs(&energy, 2 * nv, &removed);
         let cholesky = SparseCholesky::from_pattern(&pattern)?;
@@ -159,6 +163,7 @@ impl Diffusion {
             dofs,
             geometry,
             coefficient,
+            diffusivity: vec![1.0; faces_len],
             values: vec![0.0; 2 * nv],
             volume_weights: Vec::new(),
             assembler: Assembler::new(pattern),
@@ -198,6 +203,39 @@ impl Diffusion {
         self.geometry = face_geometry(a_bar, thickness, self.faces.len())?;
         self.rebuild_matrices();
         Ok(())
+    }
+
+    /// Sets a per-face diffusion coefficient D_f = `relative[f]` · D (less
+    /// porous regions diffuse slower); the next step refactors. On error
+    /// nothing changes.
+    ///
+    /// # Errors
+    /// [`ShellError::FieldLength`] for a wrong length,
+    /// [`ShellError::InvalidValue`] naming the first face whose factor is not
+    /// finite and > 0.
+    pub fn set_relative_diffusivity(&mut self, relative: &[f64]) -> Result<()> {
+        check_len("relative diffusivity", relative.len(), self.faces.len())?;
+        if let Some((face, &value)) = relative
+            .iter()
+            .enumerate()
+            .find(|(_, x)| !(x.is_finite() && **x > 0.0))
+        {
+            return Err(ShellError::InvalidValue {
+                name: "relative diffusivity".into(),
+                index: face,
+                value,
+                reason: "must be finite and > 0",
+            });
+        }
+        self.diffusivity.copy_from_slice(relative);
+        self.rebuild_matrices();
+        Ok(())
+    }
+
+    /// The per-face factors D_f / D (all 1 unless
+    /// [`set_relative_diffusivity`](Self::set_relative_diffusivity) was called).
+    pub fn relative_diffusivity(&self) -> &[f64] {
+        &self.diffusivity
     }
 
     /// Replaces the vertex positions that heat sources measure distances
@@ -379,6 +417,7 @@ impl Diffusion {
                 dofs: &self.dofs,
                 faces: &self.geometry,
                 kind,
+                diffusivity: &self.diffusivity,
             };
             self.assembler
                 .hessian_into(&energy, &self.zeros, PsdProjection::None, values);
@@ -401,6 +440,7 @@ impl Diffusion {
                 dofs: &self.dofs,
                 faces: &self.geometry,
                 kind: Kind::Exchange(&key.exchange),
+                diffusivity: &self.diffusivity,
             };
             self.assembler.hessian_into(
                 &energy,

@@ -6,10 +6,10 @@ use geom_common::generators::{self, DiagonalPattern};
 use nalgebra::Vector3;
 use shell_koiter::diffusion::{Diffusion, Flux, Region, Side, Source, TimeWindow};
 use shell_koiter::dynamics::{ShellOptions, ShellSimulation};
-use shell_koiter::environment::{EnvironmentalShell, SwellingLaw};
-use shell_koiter::growth::RestForms;
+use shell_koiter::environment::{EnvironmentalShell, FaceSwelling, SwellingLaw};
+use shell_koiter::growth::{Bilayer, FaceMoisture, RestForms, isotropic_swelling};
 use shell_koiter::rest_state::rest_forms_of;
-use shell_koiter::{KoiterShell, MidEdgeNormals, StVK};
+use shell_koiter::{KoiterShell, MidEdgeNormals, ShellError, StVK};
 
 /// Mean curvature tr(a⁻¹b)/2 over the strip's faces.
 fn mean_curvature(sim: &ShellSimulation) -> f64 {
@@ -104,4 +104,122 @@ fn wetted_paper_strip_curls_and_uncurls() {
         last_difference < 0.1 * max_difference,
         "{last_difference} vs {max_difference}"
     );
+}
+
+#[test]
+fn isotropic_swelling_scales_a0_by_the_mean_factor_and_keeps_b0() {
+    let mesh = generators::icosphere(1.0, 1).unwrap();
+    let reference = RestForms::no_growth(&mesh, MidEdgeNormals::AreaWeighted).unwrap();
+    let n = mesh.num_faces();
+    let plus: Vec<f64> = (0..n).map(|f| f as f64 / n as f64).collect();
+    let minus: Vec<f64> = (0..n).map(|f| 1.0 - f as f64 / n as f64).collect();
+    let moisture = FaceMoisture::from_faces(plus.clone(), minus.clone()).unwrap();
+    let mu = -0.2;
+    let forms = isotropic_swelling(&reference, &moisture, mu).unwrap();
+    for f in 0..n {
+        let factor = 1.0 + 0.5 * (plus[f] + minus[f]) * mu;
+        let expected = reference.a_bar()[f] * (factor * factor);
+        assert!((forms.a_bar()[f] - expected).norm() <= 1e-14 * expected.norm());
+        assert_eq!(forms.b_bar()[f], reference.b_bar()[f]);
+    }
+    // 1 + m̄μ = 1 − 5 · 0.2 = 0 on face 3: named.
+    let mut bad = vec![0.0; n];
+    bad[3] = 5.0;
+    let moisture = FaceMoisture::from_faces(bad.clone(), bad).unwrap();
+    let err = isotropic_swelling(&reference, &moisture, mu).unwrap_err();
+    assert!(
+        matches!(err, ShellError::SwellingFactorNotPositive { face: 3, .. }),
+        "{err}"
+    );
+}
+
+#[test]
+fn face_swelling_applies_each_law_on_its_own_faces() {
+    let mesh = generators::grid(1.0, 1.0, 6, 6, DiagonalPattern::Fixed).unwrap();
+    let reference = RestForms::no_growth(&mesh, MidEdgeNormals::AreaWeighted).unwrap();
+    let n = mesh.num_faces();
+    let moisture = FaceMoisture::uniform(n, 2.0, -1.0).unwrap();
+    let thickness = vec![0.01; n];
+    let linear = SwellingLaw::Linear { mu: 0.01 };
+    let bilayer = SwellingLaw::Bilayer(Bilayer {
+        mu_plus: 0.0,
+        mu_minus: 0.03,
+    });
+    let face_law: Vec<usize> = (0..n).map(|f| f % 2).collect();
+    let split = FaceSwelling::try_new(vec![linear.clone(), bilayer.clone()], face_law).unwrap();
+    let forms = split.rest_forms(&reference, &moisture, &thickness).unwrap();
+    let all_linear = linear
+        .rest_forms(&reference, &moisture, &thickness)
+        .unwrap();
+    let all_bilayer = bilayer
+        .rest_forms(&reference, &moisture, &thickness)
+        .unwrap();
+    for f in 0..n {
+        let expected = if f % 2 == 0 {
+            &all_linear
+        } else {
+            &all_bilayer
+        };
+        assert_eq!(forms.a_bar()[f], expected.a_bar()[f], "face {f}");
+        assert_eq!(forms.b_bar()[f], expected.b_bar()[f], "face {f}");
+    }
+    // A law index that does not exist, and an error on a subset face
+    // reported with its mesh index (face 7 uses law 1: 1 − 40 · 0.03 < 0).
+    assert!(matches!(
+        FaceSwelling::try_new(vec![linear.clone()], vec![0, 1]),
+        Err(ShellError::IndexOutOfRange { index: 1, .. })
+    ));
+    let mut minus = vec![0.0; n];
+    minus[7] = -40.0;
+    let moisture = FaceMoisture::from_faces(vec![0.0; n], minus).unwrap();
+    let err = split
+        .rest_forms(&reference, &moisture, &thickness)
+        .unwrap_err();
+    assert!(
+        matches!(err, ShellError::SwellingFactorNotPositive { face: 7, .. }),
+        "{err}"
+    );
+}
+
+#[test]
+fn relative_diffusivity_scales_the_diffusion_coefficient() {
+    // One step with D and factors f everywhere equals one with D·f; a
+    // factor of 0 is rejected with the face.
+    let mesh = generators::grid(0.1, 0.05, 8, 4, DiagonalPattern::Alternating).unwrap();
+    let n = mesh.num_faces();
+    let rest = RestForms::no_growth(&mesh, MidEdgeNormals::AreaWeighted)
+        .unwrap()
+        .into_rest_state(vec![1e-3; n], vec![StVK::new(1e6, 0.3); n])
+        .unwrap();
+    let nv = mesh.num_vertices();
+    let top: Vec<f64> = (0..nv).map(|v| (v as f64 * 0.37).sin()).collect();
+    let bottom: Vec<f64> = (0..nv).map(|v| (v as f64 * 0.11).cos()).collect();
+    let mut scaled = Diffusion::new(&mesh, &rest, 1e-6).unwrap();
+    scaled.set_relative_diffusivity(&vec![0.25; n]).unwrap();
+    let mut direct = Diffusion::new(&mesh, &rest, 0.25e-6).unwrap();
+    for d in [&mut scaled, &mut direct] {
+        d.set_values(&top, &bottom).unwrap();
+        d.step(0.1, &[], 0.0).unwrap();
+    }
+    let diff = scaled
+        .top()
+        .iter()
+        .chain(scaled.bottom())
+        .zip(direct.top().iter().chain(direct.bottom()))
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
+    assert!(diff < 1e-12, "{diff}");
+    let moved = scaled
+        .top()
+        .iter()
+        .zip(&top)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
+    assert!(moved > 1e-3, "the step diffused: {moved}");
+    let mut zero = vec![1.0; n];
+    zero[5] = 0.0;
+    assert!(matches!(
+        scaled.set_relative_diffusivity(&zero),
+        Err(ShellError::InvalidValue { index: 5, .. })
+    ));
 }

@@ -12,9 +12,10 @@ use geom_common::TriMesh;
 use geom_common::generators::{DiagonalPattern, disk, grid, icosphere, jitter_interior};
 use nalgebra::{Matrix2, Vector2, Vector3};
 use shell_koiter::growth::{
-    Bilayer, FaceMoisture, MachineDirection, RestForms, StereographicSphere, bilayer_swelling,
-    cylinder_curvature_xy, fibre_directions_from_world, identity_xy, isotropic_growth,
-    linear_swelling, machine_direction_swelling, pullback, uniform_growth_xy, zero_xy,
+    Bilayer, FaceMoisture, MachineDirection, RadialMetric, RestForms, StereographicSphere,
+    bilayer_swelling, cylinder_curvature_xy, fibre_directions_from_world, identity_xy,
+    isotropic_growth, linear_swelling, machine_direction_swelling, pullback, uniform_growth_xy,
+    zero_xy,
 };
 use shell_koiter::rest_state::rest_forms_of;
 use shell_koiter::{MidEdgeNormals, ShellError, StVK};
@@ -823,5 +824,88 @@ fn json_errors_name_the_field_and_face() {
     assert!(
         matches!(err, ShellError::Geom(geom_common::Error::Io { .. })),
         "{err}"
+    );
+}
+
+/// The metric of a sphere of radius R = 1/√K in geodesic polar coordinates
+/// (polar angle ρ/R, azimuth θ) at the point (x, y) = ρ(cos θ, sin θ),
+/// pulled back by a central-difference Jacobian of the embedding.
+fn geodesic_polar_sphere_metric(k: f64, p: Vector2<f64>) -> Matrix2<f64> {
+    let r = 1.0 / k.sqrt();
+    let embed = |q: Vector2<f64>| {
+        let (rho, theta) = (q.norm(), q.y.atan2(q.x));
+        Vector3::new(
+            r * (rho / r).sin() * theta.cos(),
+            r * (rho / r).sin() * theta.sin(),
+            r * (rho / r).cos(),
+        )
+    };
+    let h = 1e-6;
+    let dx = (embed(p + Vector2::new(h, 0.0)) - embed(p - Vector2::new(h, 0.0))) / (2.0 * h);
+    let dy = (embed(p + Vector2::new(0.0, h)) - embed(p - Vector2::new(0.0, h))) / (2.0 * h);
+    Matrix2::new(dx.dot(&dx), dx.dot(&dy), dy.dot(&dx), dy.dot(&dy))
+}
+
+#[test]
+fn radial_metric_of_positive_curvature_is_the_spherical_cap() {
+    // K = 4 (R = 1/2): ā^{xy} must equal the sphere's metric in geodesic
+    // polar coordinates, up to the O(h²) ≈ 1e-12 of the central differences
+    // (tolerance 1e-8 relative).
+    let metric = RadialMetric {
+        gaussian_curvature: 4.0,
+    };
+    for p in [
+        Vector2::new(0.3, 0.1),
+        Vector2::new(-0.7, 0.5),
+        Vector2::new(0.01, -1.2),
+    ] {
+        let expected = geodesic_polar_sphere_metric(4.0, p);
+        assert_close(&metric.metric_xy(p), &expected, 1e-8, "cap metric");
+    }
+    // At the centre the metric is Euclidean, and the series branch agrees
+    // with the closed form where they meet.
+    assert_eq!(metric.metric_xy(Vector2::zeros()), Matrix2::identity());
+    let near: f64 = 4.99e-4;
+    let closed = (2.0 * near).sin() / (2.0 * near);
+    assert!((metric.circle_ratio(near) - closed).abs() < 1e-14);
+}
+
+#[test]
+fn radial_metric_of_negative_curvature_has_k_equal_minus_phi_second_over_phi() {
+    // φ(ρ) = ρ · circle_ratio(ρ); K = −φ''/φ by second differences
+    // (h = 1e-4: error ≈ h² φ''''/12 ≈ 1e-9; tolerance 1e-5 relative).
+    let metric = RadialMetric {
+        gaussian_curvature: -3.0,
+    };
+    let phi = |rho: f64| rho * metric.circle_ratio(rho);
+    let h = 1e-4;
+    for rho in [0.2, 0.6, 1.0] {
+        let second = (phi(rho + h) - 2.0 * phi(rho) + phi(rho - h)) / (h * h);
+        let k = -second / phi(rho);
+        assert!((k + 3.0).abs() < 3e-5, "K = {k} at ρ = {rho}");
+    }
+    // Circles grow faster than 2πρ.
+    assert!(metric.circle_ratio(1.0) > 1.0);
+}
+
+#[test]
+fn radial_metric_rejects_a_disk_larger_than_the_sphere() {
+    // K = 16 and the unit disk: √K · 1 = 4 > π.
+    let mesh = disk(1.0, 4).unwrap();
+    let err = RadialMetric {
+        gaussian_curvature: 16.0,
+    }
+    .rest_forms(&mesh)
+    .unwrap_err();
+    assert!(
+        matches!(err, ShellError::InvalidParameter { ref name, .. } if name == "gaussian_curvature"),
+        "{err}"
+    );
+    assert!(
+        RadialMetric {
+            gaussian_curvature: 4.0
+        }
+        .rest_forms(&mesh)
+        .is_ok()
     );
 }
