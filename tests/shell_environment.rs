@@ -121,3 +121,25 @@ fn environment_keys_are_checked_with_their_path() {
     let out = dreb(&["validate", path, fixed[0], fixed[1]]);
     out.expect_code(0);
 }
+
+#[test]
+fn a_valence_3_vertex_is_rejected_with_the_face_not_a_panic() {
+    // libigl's bunny has 9 valence-3 vertices; the scene ships a copy
+    // without them. With the original, face 362 has vertex 533 opposite two
+    // of its edges.
+    let scene = dreb_tests::repo_root().join("scenes/plastic_bunny_heat.toml");
+    let scene = scene.to_str().unwrap();
+    let out = dreb(&[
+        "validate",
+        scene,
+        "--set",
+        "mesh.path=meshes/libigl_bunny.off",
+    ]);
+    out.expect_code(1);
+    assert!(
+        out.stderr.contains("face 362") && out.stderr.contains("valence-3"),
+        "{}",
+        out.stderr
+    );
+    dreb(&["validate", scene]).expect_code(0);
+}

@@ -267,6 +267,25 @@ impl ShellScene {
                 mesh.num_vertices()
             );
         }
+        // The mid-edge bending element of a face holds its three vertices
+        // and its opposite vertices; a valence-3 vertex makes one vertex
+        // opposite two edges of a face, and the element degenerate.
+        let opposite = mesh.topology().opposite_vertices();
+        for (f, face) in mesh.faces().iter().enumerate() {
+            let o: Vec<usize> = opposite[f].iter().flatten().copied().collect();
+            if let Some(&v) = o
+                .iter()
+                .enumerate()
+                .find(|&(i, v)| face.contains(v) || o[..i].contains(v))
+                .map(|(_, v)| v)
+            {
+                bail!(
+                    "face {f} of the mesh has vertex {v} opposite two of its edges (a valence-3 \
+                     vertex, or a fold): the mid-edge bending stencil needs three distinct \
+                     neighbours; remove the vertex from the mesh"
+                );
+            }
+        }
         if let Some(env) = &self.environment {
             let (nv, nf) = (mesh.num_vertices(), mesh.num_faces());
             let regions = env
