@@ -117,7 +117,7 @@ pub fn run(
             Box::new(environment::build(spec, fields, sim, &mesh, reference)?),
             environment::EnvironmentLog::new(spec.quantity.name()),
         ),
-        _ => Driver::Plain(sim),
+        _ => Driver::Plain(Box::new(sim)),
     };
 
     let rest_positions = mesh.flat_positions();
@@ -228,7 +228,7 @@ pub fn run(
 /// What advances the shell: the plain simulation, or one coupled to an
 /// environment (with its time series).
 enum Driver {
-    Plain(ShellSimulation),
+    Plain(Box<ShellSimulation>),
     Environment(Box<EnvironmentalShell>, environment::EnvironmentLog),
 }
 

@@ -35,7 +35,7 @@ pub struct ShellScene {
     pub pins: Pins,
     /// `[environment]`: moisture or heat that swells the rest state
     /// (dynamic solves only).
-    pub environment: Option<EnvironmentSpec>,
+    pub environment: Option<Box<EnvironmentSpec>>,
 }
 
 /// `[material]` of a shell: homogeneous thickness and St.Venant–Kirchhoff
