@@ -18,6 +18,7 @@
 //! - [`mls`]: moving-least-squares deformation gradients (thesis eq. 3.1 and
 //!   the closed form below it) with their constant derivative ∂F/∂y.
 //! - [`alignment`]: rigid (Kabsch) alignment of corresponding point sets.
+//! - [`laplacian`]: the cotangent Laplacian and barycentric vertex areas.
 //! - [`assembly`], [`linear_solver`], [`newton`]: element energies, sparse
 //!   assembly with a fixed pattern, sparse Cholesky with symbolic reuse and a
 //!   diagonal-shift fallback, and a Newton minimiser with line search.
@@ -44,6 +45,7 @@ pub mod assembly;
 pub mod error;
 pub mod generators;
 pub mod io;
+pub mod laplacian;
 pub mod linear_solver;
 pub mod mesh;
 pub mod mls;
