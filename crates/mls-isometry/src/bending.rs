@@ -1,0 +1,95 @@
+//! The quadratic bending energy of Bergou et al. 2006 (thesis §3.4).
+
+use geom_common::laplacian::CotanLaplacian;
+use nalgebra::Vector3;
+
+use crate::error::{IsometryError, Result};
+use crate::sparse::LowerCsc;
+
+/// The plate bending modulus `k = E h³ / (12 (1 − ν²))` of a sheet with
+/// Young's modulus `E`, thickness `h` and Poisson ratio `ν` (thesis §3.4:
+/// "k is a bending stiffness proportional to the Young's modulus and cubed
+/// thickness").
+pub fn bending_modulus(young: f64, thickness: f64, poisson: f64) -> f64 {
+    young * thickness.powi(3) / (12.0 * (1.0 - poisson * poisson))
+}
+
+/// `E_bend = (k/2) ‖L Y‖²_{A⁻¹} = (k/2) Σᵢ ‖(L Y)ᵢ‖² / Aᵢ` (thesis §3.4),
+/// with `L` the cotangent Laplacian of the rest mesh and `Aᵢ` the lumped
+/// rest areas (the thesis writes the mass matrix; with a uniform areal
+/// density the two differ by that density, absorbed in `k`). Valid for
+/// isometric deformations of a flat sheet, where it is exact up to
+/// boundary terms; its Hessian `Q = k Lᵀ A⁻¹ L` is constant.
+#[derive(Debug, Clone)]
+pub struct QuadraticBending {
+    hessian: LowerCsc,
+}
+
+impl QuadraticBending {
+    /// The energy of stiffness `k` for Laplacian `laplacian` and areas `areas`.
+    ///
+    /// # Errors
+    /// [`IsometryError::Length`] if the sizes differ,
+    /// [`IsometryError::InvalidParameter`] for negative `k` or non-positive
+    /// areas of vertices with a Laplacian row.
+    pub fn new(stiffness: f64, laplacian: &CotanLaplacian, areas: &[f64]) -> Result<Self> {
+        if !(stiffness.is_finite() && stiffness >= 0.0) {
+            return Err(IsometryError::InvalidParameter {
+                name: "bending stiffness",
+                value: stiffness,
+                reason: "must be finite and non-negative",
+            });
+        }
+        if areas.len() != laplacian.len() {
+            return Err(IsometryError::Length {
+                name: "areas",
+                len: areas.len(),
+                expected: laplacian.len(),
+            });
+        }
+        let mut triplets = Vec::new();
+        for (i, &area) in areas.iter().enumerate() {
+            let (cols, vals) = laplacian.row(i);
+            if cols.is_empty() {
+                continue;
+            }
+            crate::error::positive("area", area)?;
+            let scale = stiffness / area;
+            for (&a, &la) in cols.iter().zip(vals) {
+                for (&b, &lb) in cols.iter().zip(vals) {
+                    if a >= b {
+                        triplets.push((a, b, scale * la * lb));
+                    }
+                }
+            }
+        }
+        Ok(Self {
+            hessian: LowerCsc::from_triplets(areas.len(), triplets),
+        })
+    }
+
+    /// The energy at positions `y`.
+    pub fn energy(&self, y: &[Vector3<f64>]) -> f64 {
+        0.5 * self
+            .hessian
+            .mul(y)
+            .iter()
+            .zip(y)
+            .map(|(a, b)| a.dot(b))
+            .sum::<f64>()
+    }
+
+    /// The gradient `Q y`.
+    pub fn gradient(&self, y: &[Vector3<f64>]) -> Vec<Vector3<f64>> {
+        self.hessian.mul(y)
+    }
+
+    /// The constant Hessian `Q` (per coordinate) as `(row, col, value)`
+    /// entries of its lower triangle.
+    pub fn hessian_entries(&self) -> impl Iterator<Item = (usize, usize, f64)> + '_ {
+        let h = &self.hessian;
+        (0..h.n).flat_map(move |c| {
+            (h.col_ptr[c]..h.col_ptr[c + 1]).map(move |k| (h.row_idx[k], c, h.values[k]))
+        })
+    }
+}

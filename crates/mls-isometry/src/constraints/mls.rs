@@ -1,0 +1,154 @@
+//! The MLS isometry constraints of thesis eq. 3.2.
+
+use geom_common::mls::{MlsOptions, PlateStencils, PointWeights};
+use geom_common::tangent_plane::RestCoordinates;
+use nalgebra::{DMatrixViewMut, Matrix2, Matrix3x2, SMatrix, Vector3};
+
+use super::ConstraintSet;
+use crate::error::{IsometryError, Result};
+
+/// Two constraints per sample `i` on its MLS deformation gradient `Fᵢ`
+/// (thesis §3.3, mass weights `W = diag(mⱼ)`):
+///
+/// `g_tr = tr(FᵢᵀFᵢ) − 2 = 0`, `g_det = det(FᵢᵀFᵢ) − 1 = 0` (eq. 3.2),
+///
+/// which together say that the averaged strain `FᵢᵀFᵢ − I` vanishes. Their
+/// gradients, `∂g_tr/∂F = 2F` and `∂g_det/∂F = 2F (FᵀF)^adj`, become
+/// `2F (XWXᵀ)⁻¹XW` and `2F (FᵀF)^adj (XWXᵀ)⁻¹XW` in the positions through
+/// the constant MLS coefficients (eq. 3.2, second display).
+#[derive(Debug, Clone)]
+pub struct IsometryConstraints {
+    stencils: PlateStencils,
+    /// Per sample: itself, then its neighbours (the stencil's local order).
+    nodes: Vec<usize>,
+    offsets: Vec<usize>,
+}
+
+impl IsometryConstraints {
+    /// Stencils from rest coordinates `Xⱼⁱ` and lumped masses `mⱼ`.
+    ///
+    /// # Errors
+    /// [`IsometryError::TooFewNeighbours`] (fewer than 2),
+    /// [`IsometryError::SingularMoment`] (collinear neighbours, singular
+    /// `XWXᵀ`), [`IsometryError::CoincidentSamples`], naming the lowest failing
+    /// sample; [`IsometryError::Length`] / [`IsometryError::InvalidParameter`]
+    /// for masses of the wrong length or not positive.
+    pub fn new(rest: &RestCoordinates<2>, masses: &[f64]) -> Result<Self> {
+        if masses.len() != rest.len() {
+            return Err(IsometryError::Length {
+                name: "masses",
+                len: masses.len(),
+                expected: rest.len(),
+            });
+        }
+        for &m in masses {
+            crate::error::positive("mass", m)?;
+        }
+        let stencils = PlateStencils::try_new(rest, &PointWeights(masses), &MlsOptions::default())
+            .map_err(IsometryError::from_stencil)?;
+        let mut nodes = Vec::with_capacity(stencils.neighbourhoods().num_pairs() + rest.len());
+        let mut offsets = Vec::with_capacity(rest.len() + 1);
+        offsets.push(0);
+        for i in 0..stencils.len() {
+            nodes.extend(stencils.stencil_nodes(i));
+            offsets.push(nodes.len());
+        }
+        Ok(Self {
+            stencils,
+            nodes,
+            offsets,
+        })
+    }
+
+    /// The MLS stencils.
+    pub fn stencils(&self) -> &PlateStencils {
+        &self.stencils
+    }
+
+    /// `Fᵢ` at positions `y`.
+    pub fn deformation_gradient(&self, i: usize, y: &[Vector3<f64>]) -> Matrix3x2<f64> {
+        self.stencils.deformation_gradient(i, y)
+    }
+
+    /// The principal stretches `√μ` of `FᵢᵀFᵢ`, smaller first.
+    pub fn principal_stretches(&self, i: usize, y: &[Vector3<f64>]) -> [f64; 2] {
+        principal_stretches(&self.deformation_gradient(i, y))
+    }
+}
+
+/// `(FᵀF)^adj` of a symmetric 2×2 matrix: `tr(C) I − C`.
+#[allow(non_snake_case)]
+fn adjugate(C: &Matrix2<f64>) -> Matrix2<f64> {
+    Matrix2::identity() * C.trace() - C
+}
+
+#[allow(non_snake_case)]
+fn principal_stretches(F: &Matrix3x2<f64>) -> [f64; 2] {
+    let C = F.tr_mul(F);
+    let mean = 0.5 * C.trace();
+    let dev = (0.25 * (C[(0, 0)] - C[(1, 1)]).powi(2) + C[(0, 1)] * C[(1, 0)]).sqrt();
+    [(mean - dev).max(0.0).sqrt(), (mean + dev).sqrt()]
+}
+
+/// `∂²g_det/∂vec(F)²` (6×6, column-major vec): the derivative of
+/// `2F adj(C)` along `dF` is `2 dF adj(C) + 2F (tr(dC) I − dC)` with
+/// `dC = dFᵀF + FᵀdF`.
+#[allow(non_snake_case)]
+pub(crate) fn det_hessian(F: &Matrix3x2<f64>) -> SMatrix<f64, 6, 6> {
+    let C = F.tr_mul(F);
+    let adj = adjugate(&C);
+    let mut h = SMatrix::<f64, 6, 6>::zeros();
+    for col in 0..6 {
+        let mut dF = Matrix3x2::zeros();
+        dF[(col % 3, col / 3)] = 1.0;
+        let dC = dF.tr_mul(F) + F.tr_mul(&dF);
+        let d = dF * adj * 2.0 + F * (Matrix2::identity() * dC.trace() - dC) * 2.0;
+        h.column_mut(col).copy_from_slice(d.as_slice());
+    }
+    h
+}
+
+impl ConstraintSet for IsometryConstraints {
+    fn num_groups(&self) -> usize {
+        self.stencils.len()
+    }
+
+    fn rows(&self) -> usize {
+        2
+    }
+
+    fn nodes(&self, g: usize) -> &[usize] {
+        &self.nodes[self.offsets[g]..self.offsets[g + 1]]
+    }
+
+    #[allow(non_snake_case)]
+    fn evaluate(&self, g: usize, y: &[Vector3<f64>], values: &mut [f64], jacobian: &mut [f64]) {
+        let F = self.deformation_gradient(g, y);
+        let C = F.tr_mul(&F);
+        values[0] = C.trace() - 2.0;
+        values[1] = C.determinant() - 1.0;
+        let (tr_row, det_row) = jacobian.split_at_mut(jacobian.len() / 2);
+        self.stencils.gradient_into(g, &(F * 2.0), tr_row);
+        self.stencils
+            .gradient_into(g, &(F * adjugate(&C) * 2.0), det_row);
+    }
+
+    #[allow(non_snake_case)]
+    fn hessian(
+        &self,
+        g: usize,
+        y: &[Vector3<f64>],
+        multipliers: &[f64],
+        hessian: DMatrixViewMut<'_, f64>,
+    ) {
+        let F = self.deformation_gradient(g, y);
+        let h = det_hessian(&F) * multipliers[1]
+            + SMatrix::<f64, 6, 6>::identity() * (2.0 * multipliers[0]);
+        self.stencils.hessian_into(g, &h, hessian);
+    }
+
+    fn violation(&self, g: usize, y: &[Vector3<f64>]) -> f64 {
+        let [a, b] = self.principal_stretches(g, y);
+        (a - 1.0).abs().max((b - 1.0).abs())
+    }
+}

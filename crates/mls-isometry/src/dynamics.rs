@@ -1,0 +1,325 @@
+//! Time stepping (thesis §3.4): implicit Euler for bending and gravity, then
+//! Fast Projections onto the isometry, coupling and contact constraints.
+
+use std::time::Instant;
+
+use geom_common::linear_solver::SparseCholesky;
+use nalgebra::Vector3;
+
+use crate::bending::QuadraticBending;
+use crate::constraints::{ConstraintSet, CouplingConstraints};
+use crate::error::{IsometryError, Result};
+use crate::projection::{ProjectionOptions, ProjectionStats, Projector};
+use crate::sparse::LowerCsc;
+
+/// Parameters of a [`Simulation`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepOptions {
+    /// Time step Δt in seconds (thesis: 10⁻³ s).
+    pub dt: f64,
+    /// Gravitational acceleration.
+    pub gravity: Vector3<f64>,
+    /// The projection.
+    pub projection: ProjectionOptions,
+}
+
+impl Default for StepOptions {
+    fn default() -> Self {
+        Self {
+            dt: 1e-3,
+            gravity: Vector3::new(0.0, 0.0, -9.81),
+            projection: ProjectionOptions::default(),
+        }
+    }
+}
+
+/// What one time step did.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct StepStats {
+    /// The projection's statistics.
+    pub projection: ProjectionStats,
+    /// Wall time of the step in seconds.
+    pub seconds: f64,
+}
+
+/// An isometric sheet: positions and velocities of the samples, the
+/// isometry constraints, bending, pins and couplings.
+pub struct Simulation {
+    masses: Vec<f64>,
+    x: Vec<Vector3<f64>>,
+    v: Vec<Vector3<f64>>,
+    free: Vec<bool>,
+    constraints: Box<dyn ConstraintSet>,
+    coupling: Option<CouplingConstraints>,
+    bending: Option<QuadraticBending>,
+    /// Free sample → row of the implicit-Euler system.
+    reduced: Vec<Option<usize>>,
+    euler_matrix: LowerCsc,
+    euler: SparseCholesky,
+    /// `Δt² Q` entries coupling free rows to pinned samples: (row, sample, value).
+    pinned_coupling: Vec<(usize, usize, f64)>,
+    options: StepOptions,
+    projector: Projector,
+    step: usize,
+    time: f64,
+}
+
+impl std::fmt::Debug for Simulation {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Simulation")
+            .field("samples", &self.x.len())
+            .field("step", &self.step)
+            .finish_non_exhaustive()
+    }
+}
+
+impl Simulation {
+    /// A sheet at rest at `positions` with masses `masses`, constrained by
+    /// `constraints`, with optional bending and the samples `pins` fixed.
+    ///
+    /// # Errors
+    /// [`IsometryError::Length`], [`IsometryError::SampleOutOfRange`] for a
+    /// pin, [`IsometryError::InvalidParameter`] for a non-positive Δt or mass.
+    pub fn new(
+        positions: Vec<Vector3<f64>>,
+        masses: Vec<f64>,
+        constraints: Box<dyn ConstraintSet>,
+        bending: Option<QuadraticBending>,
+        pins: &[usize],
+        options: StepOptions,
+    ) -> Result<Self> {
+        let n = positions.len();
+        if masses.len() != n {
+            return Err(IsometryError::Length {
+                name: "masses",
+                len: masses.len(),
+                expected: n,
+            });
+        }
+        for &m in &masses {
+            crate::error::positive("mass", m)?;
+        }
+        crate::error::positive("dt", options.dt)?;
+        crate::error::positive("tolerance", options.projection.tolerance)?;
+        let mut free = vec![true; n];
+        for &p in pins {
+            if p >= n {
+                return Err(IsometryError::SampleOutOfRange {
+                    what: "pin",
+                    index: p,
+                    num_samples: n,
+                });
+            }
+            free[p] = false;
+        }
+        let mut reduced = vec![None; n];
+        let mut count = 0;
+        for (r, &f) in reduced.iter_mut().zip(&free) {
+            if f {
+                *r = Some(count);
+                count += 1;
+            }
+        }
+        let dt2 = options.dt * options.dt;
+        let mut triplets: Vec<(usize, usize, f64)> = (0..n)
+            .filter_map(|a| reduced[a].map(|r| (r, r, masses[a])))
+            .collect();
+        let mut pinned_coupling = Vec::new();
+        if let Some(b) = &bending {
+            for (row, col, value) in b.hessian_entries() {
+                match (reduced[row], reduced[col]) {
+                    (Some(r), Some(c)) => triplets.push((r, c, dt2 * value)),
+                    (Some(r), None) => pinned_coupling.push((r, col, dt2 * value)),
+                    (None, Some(c)) if row != col => pinned_coupling.push((c, row, dt2 * value)),
+                    _ => {}
+                }
+            }
+        }
+        let euler_matrix = LowerCsc::from_triplets(count, triplets);
+        let mut euler = SparseCholesky::new(euler_matrix.symbolic().as_ref())?;
+        euler.factor(&euler_matrix.values)?;
+        Ok(Self {
+            masses,
+            v: vec![Vector3::zeros(); n],
+            x: positions,
+            free,
+            constraints,
+            coupling: None,
+            bending,
+            reduced,
+            euler_matrix,
+            euler,
+            pinned_coupling,
+            options,
+            projector: Projector::new(),
+            step: 0,
+            time: 0.0,
+        })
+    }
+
+    /// Adds coupling constraints, enforced with the isometry constraints.
+    pub fn set_coupling(&mut self, coupling: Option<CouplingConstraints>) {
+        self.coupling = coupling;
+        self.projector.reset_multipliers();
+    }
+
+    /// The coupling constraints, to move their targets.
+    pub fn coupling_mut(&mut self) -> Option<&mut CouplingConstraints> {
+        self.coupling.as_mut()
+    }
+
+    /// Current positions.
+    pub fn positions(&self) -> &[Vector3<f64>] {
+        &self.x
+    }
+
+    /// Current velocities.
+    pub fn velocities(&self) -> &[Vector3<f64>] {
+        &self.v
+    }
+
+    /// Sets positions (pinned samples included; they stay there).
+    ///
+    /// # Errors
+    /// [`IsometryError::Length`] for the wrong length.
+    pub fn set_positions(&mut self, positions: Vec<Vector3<f64>>) -> Result<()> {
+        if positions.len() != self.x.len() {
+            return Err(IsometryError::Length {
+                name: "positions",
+                len: positions.len(),
+                expected: self.x.len(),
+            });
+        }
+        self.x = positions;
+        Ok(())
+    }
+
+    /// Sets velocities.
+    ///
+    /// # Errors
+    /// [`IsometryError::Length`] for the wrong length.
+    pub fn set_velocities(&mut self, velocities: Vec<Vector3<f64>>) -> Result<()> {
+        if velocities.len() != self.v.len() {
+            return Err(IsometryError::Length {
+                name: "velocities",
+                len: velocities.len(),
+                expected: self.v.len(),
+            });
+        }
+        self.v = velocities;
+        Ok(())
+    }
+
+    /// Lumped masses.
+    pub fn masses(&self) -> &[f64] {
+        &self.masses
+    }
+
+    /// Whether each sample is free (not pinned).
+    pub fn free(&self) -> &[bool] {
+        &self.free
+    }
+
+    /// The isometry (or baseline) constraints.
+    pub fn constraints(&self) -> &dyn ConstraintSet {
+        self.constraints.as_ref()
+    }
+
+    /// Steps done.
+    pub fn step_index(&self) -> usize {
+        self.step
+    }
+
+    /// Simulated time.
+    pub fn time(&self) -> f64 {
+        self.time
+    }
+
+    /// The options.
+    pub fn options(&self) -> &StepOptions {
+        &self.options
+    }
+
+    /// The unconstrained implicit-Euler step for bending and gravity:
+    /// `(M + Δt² Q) x₀ = M (xₙ + Δt vₙ) + Δt² M g` on the free samples,
+    /// with the pinned samples fixed (thesis §3.4).
+    pub fn unconstrained_step(&mut self) -> Vec<Vector3<f64>> {
+        let dt = self.options.dt;
+        let count = self.euler_matrix.n;
+        let mut x0 = self.x.clone();
+        let mut rhs = vec![0.0; 3 * count];
+        for a in 0..self.x.len() {
+            if let Some(r) = self.reduced[a] {
+                let b = (self.x[a] + self.v[a] * dt + self.options.gravity * (dt * dt))
+                    * self.masses[a];
+                for k in 0..3 {
+                    rhs[k * count + r] = b[k];
+                }
+            }
+        }
+        for &(r, p, value) in &self.pinned_coupling {
+            for k in 0..3 {
+                rhs[k * count + r] -= value * self.x[p][k];
+            }
+        }
+        if count > 0 {
+            for k in 0..3 {
+                self.euler
+                    .solve_in_place(&mut rhs[k * count..(k + 1) * count]);
+            }
+        }
+        for a in 0..self.x.len() {
+            if let Some(r) = self.reduced[a] {
+                x0[a] = Vector3::new(rhs[r], rhs[count + r], rhs[2 * count + r]);
+            }
+        }
+        x0
+    }
+
+    /// One time step: the unconstrained step, the projection, and
+    /// `v = (x − xₙ)/Δt`.
+    ///
+    /// # Errors
+    /// [`IsometryError::ProjectionDiverged`] when the projection fails.
+    pub fn step(&mut self) -> Result<StepStats> {
+        let start = Instant::now();
+        let mut x = self.unconstrained_step();
+        let projection = self.project(&mut x)?;
+        let dt = self.options.dt;
+        for ((v, new), old) in self.v.iter_mut().zip(&x).zip(&self.x) {
+            *v = (new - old) / dt;
+        }
+        self.x = x;
+        self.step += 1;
+        self.time += dt;
+        Ok(StepStats {
+            projection,
+            seconds: start.elapsed().as_secs_f64(),
+        })
+    }
+
+    /// Projects `x` onto the constraints (isometry and coupling).
+    ///
+    /// # Errors
+    /// [`IsometryError::ProjectionDiverged`] when the projection fails.
+    pub fn project(&mut self, x: &mut [Vector3<f64>]) -> Result<ProjectionStats> {
+        let mut sets: Vec<&dyn ConstraintSet> = vec![self.constraints.as_ref()];
+        if let Some(c) = &self.coupling {
+            sets.push(c);
+        }
+        self.projector.project(
+            &sets,
+            x,
+            &self.masses,
+            &self.free,
+            self.options.dt,
+            &self.options.projection,
+            self.step,
+        )
+    }
+
+    /// The bending energy at the current positions (0 without bending).
+    pub fn bending_energy(&self) -> f64 {
+        self.bending.as_ref().map_or(0.0, |b| b.energy(&self.x))
+    }
+}

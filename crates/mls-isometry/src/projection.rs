@@ -1,0 +1,829 @@
+//! Fast Projections onto the constraints (Goldenthal et al. 2007, thesis
+//! §3.4), with geometric-stiffness regularisation and an
+//! augmented-Lagrangian fallback.
+//!
+//! From the unconstrained step `x₀`, Fast Projections iterates
+//!
+//! `(Δt² J M̃⁻¹ Jᵀ) δλ = C(x_j)`, `x_{j+1} = x_j − Δt² M̃⁻¹ Jᵀ δλ`,
+//!
+//! until the largest violation (a relative strain) is below the tolerance.
+//! `M̃ = M` is the lumped mass matrix, or with geometric stiffness (Tournier
+//! et al. 2015) `M̃ = M + Δt² [Σ λ_r ∇²g_r]₊`, the Hessian of the projection's
+//! Lagrangian with the accumulated multipliers `λ = Σ δλ`. To keep the
+//! constraint-space matrix as sparse as `J M⁻¹ Jᵀ`, the geometric stiffness is
+//! restricted to its 3×3 diagonal blocks, whose negative eigenvalues are
+//! dropped, so `M̃` stays block diagonal and positive definite. (Unlike the
+//! plain step, the regularised step does not conserve linear momentum
+//! exactly.) Pinned samples have `M̃⁻¹ = 0`.
+//!
+//! When the violation stops decreasing, or after `max_iterations`, the
+//! projection switches to a true projection `min ½‖x − x₀‖²_M s.t. C(x) = 0`
+//! by the augmented Lagrangian method, whose Gauss–Newton steps
+//! `(M + ρJᵀJ)⁻¹` are applied through the Woodbury identity with the same
+//! constraint-space matrix `J M⁻¹ Jᵀ + I/ρ`.
+//!
+//! The matrix's sparsity pattern (constraints sharing a free sample) and
+//! its symbolic Cholesky analysis are computed once and reused as long as
+//! the groups and pins do not change.
+
+use geom_common::linear_solver::{ShiftOptions, ShiftWeights, SparseCholesky};
+use nalgebra::{DMatrix, Matrix3, SymmetricEigen, Vector3};
+use rayon::prelude::*;
+
+use crate::constraints::ConstraintSet;
+use crate::error::{IsometryError, Result};
+
+/// Options of [`Projector::project`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ProjectionOptions {
+    /// Largest accepted violation, as a relative strain (thesis: 0.1 to
+    /// 0.001).
+    pub tolerance: f64,
+    /// Fast Projections iterations before the fallback.
+    pub max_iterations: usize,
+    /// Regularise with the geometric stiffness (default on).
+    pub geometric_stiffness: bool,
+    /// Fall back to the augmented Lagrangian when Fast Projections stalls
+    /// (default on). Without it a stalled projection is returned as is,
+    /// with [`ProjectionStats::converged`] false.
+    pub fallback: bool,
+    /// Outer (multiplier) iterations of the fallback.
+    pub max_fallback_iterations: usize,
+}
+
+impl Default for ProjectionOptions {
+    fn default() -> Self {
+        Self {
+            tolerance: 1e-2,
+            max_iterations: 10,
+            geometric_stiffness: true,
+            fallback: true,
+            max_fallback_iterations: 30,
+        }
+    }
+}
+
+/// What one projection did.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct ProjectionStats {
+    /// Fast Projections iterations (linear solves).
+    pub iterations: usize,
+    /// Largest violation before projecting.
+    pub initial_violation: f64,
+    /// Largest violation after projecting.
+    pub violation: f64,
+    /// The group with the largest final violation.
+    pub worst_group: usize,
+    /// Whether the augmented-Lagrangian fallback ran.
+    pub fallback: bool,
+    /// Gauss–Newton iterations of the fallback.
+    pub fallback_iterations: usize,
+    /// Whether the final violation is within the tolerance.
+    pub converged: bool,
+}
+
+/// One group of the combined system: set, group in the set, and whether it
+/// has a free node (groups on pinned samples only are left out).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct GroupRef {
+    set: usize,
+    group: usize,
+}
+
+/// A pair of groups `g ≤ h` sharing free samples.
+#[derive(Debug, Clone, Copy)]
+struct Pair {
+    h: usize,
+    shared: (usize, usize),
+    slots: usize,
+}
+
+/// The sparsity pattern of `J M̃⁻¹ Jᵀ` and its symbolic factorisation.
+struct Layout {
+    groups: Vec<GroupRef>,
+    rows: Vec<usize>,
+    row_base: Vec<usize>,
+    node_off: Vec<usize>,
+    nodes: Vec<usize>,
+    jac_off: Vec<usize>,
+    /// Per sample, `(group, local index)` of every group using it.
+    node_group_off: Vec<usize>,
+    node_groups: Vec<(usize, usize)>,
+    pair_off: Vec<usize>,
+    pairs: Vec<Pair>,
+    /// `(local in g, local in h, sample)`.
+    shared: Vec<(usize, usize, usize)>,
+    /// Relative to the value chunk of g; `usize::MAX` above the diagonal.
+    slots: Vec<usize>,
+    col_ptr: Vec<usize>,
+    diagonal: Vec<usize>,
+    cholesky: SparseCholesky,
+    free: Vec<bool>,
+}
+
+/// Reusable state of the projection: the cached pattern, buffers, and the
+/// multipliers of the last projection (the first estimate of the geometric
+/// stiffness).
+#[derive(Default)]
+pub struct Projector {
+    layout: Option<Layout>,
+    lambda: Vec<f64>,
+    values: Vec<f64>,
+    jacobian: Vec<f64>,
+    matrix: Vec<f64>,
+    inverse_mass: Vec<Matrix3<f64>>,
+}
+
+impl std::fmt::Debug for Projector {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Projector")
+            .field("constraints", &self.values.len())
+            .finish_non_exhaustive()
+    }
+}
+
+/// Splits `buf` into consecutive chunks at `offsets` (`offsets[0] = 0`,
+/// last = `buf.len()`).
+fn split_at_offsets<'a>(mut buf: &'a mut [f64], offsets: &[usize]) -> Vec<&'a mut [f64]> {
+    let mut chunks = Vec::with_capacity(offsets.len().saturating_sub(1));
+    for w in offsets.windows(2) {
+        let (head, tail) = std::mem::take(&mut buf).split_at_mut(w[1] - w[0]);
+        chunks.push(head);
+        buf = tail;
+    }
+    chunks
+}
+
+impl Layout {
+    fn new(sets: &[&dyn ConstraintSet], free: &[bool]) -> Result<Self> {
+        let n = free.len();
+        let mut groups = Vec::new();
+        let mut rows = Vec::new();
+        let mut row_base = vec![0];
+        let mut node_off = vec![0];
+        let mut nodes = Vec::new();
+        let mut jac_off = vec![0];
+        for (s, set) in sets.iter().enumerate() {
+            for g in 0..set.num_groups() {
+                let gn = set.nodes(g);
+                if let Some(&index) = gn.iter().find(|&&a| a >= n) {
+                    return Err(IsometryError::SampleOutOfRange {
+                        what: "constraint",
+                        index,
+                        num_samples: n,
+                    });
+                }
+                if !gn.iter().any(|&a| free[a]) {
+                    continue;
+                }
+                groups.push(GroupRef { set: s, group: g });
+                rows.push(set.rows());
+                row_base.push(row_base.last().copied().unwrap_or(0) + set.rows());
+                nodes.extend_from_slice(gn);
+                node_off.push(nodes.len());
+                jac_off.push(jac_off.last().copied().unwrap_or(0) + set.rows() * 3 * gn.len());
+            }
+        }
+        let num_groups = groups.len();
+        // Sample → groups incidence (free samples only).
+        let mut counts = vec![0usize; n + 1];
+        for g in 0..num_groups {
+            for &a in &nodes[node_off[g]..node_off[g + 1]] {
+                if free[a] {
+                    counts[a + 1] += 1;
+                }
+            }
+        }
+        for a in 0..n {
+            counts[a + 1] += counts[a];
+        }
+        let node_group_off = counts.clone();
+        let mut node_groups = vec![(0, 0); node_group_off[n]];
+        let mut fill = counts;
+        for g in 0..num_groups {
+            for (l, &a) in nodes[node_off[g]..node_off[g + 1]].iter().enumerate() {
+                if free[a] {
+                    node_groups[fill[a]] = (g, l);
+                    fill[a] += 1;
+                }
+            }
+        }
+        // Pairs g ≤ h sharing free samples, and the CSC structure.
+        let mut pair_off = vec![0];
+        let mut pairs = Vec::new();
+        let mut shared = Vec::new();
+        let mut slots = Vec::new();
+        let num_rows = *row_base.last().unwrap_or(&0);
+        let mut col_ptr = vec![0usize; num_rows + 1];
+        let mut row_idx = Vec::new();
+        let mut diagonal = vec![0; num_rows];
+        let mut touching: Vec<(usize, usize, usize, usize)> = Vec::new();
+        for g in 0..num_groups {
+            touching.clear();
+            for (lg, &a) in nodes[node_off[g]..node_off[g + 1]].iter().enumerate() {
+                if !free[a] {
+                    continue;
+                }
+                for &(h, lh) in &node_groups[node_group_off[a]..node_group_off[a + 1]] {
+                    if h >= g {
+                        touching.push((h, lg, lh, a));
+                    }
+                }
+            }
+            touching.sort_unstable();
+            let chunk_start = row_idx.len();
+            let first_pair = pairs.len();
+            let mut k = 0;
+            while k < touching.len() {
+                let h = touching[k].0;
+                let start = shared.len();
+                while k < touching.len() && touching[k].0 == h {
+                    let (_, lg, lh, a) = touching[k];
+                    shared.push((lg, lh, a));
+                    k += 1;
+                }
+                pairs.push(Pair {
+                    h,
+                    shared: (start, shared.len()),
+                    slots: 0,
+                });
+            }
+            // Column r of g holds, for each pair in order of h, rows
+            // row_base[h] + s (s ≥ r when h = g): ascending.
+            let mut pair_slots: Vec<Vec<usize>> = pairs[first_pair..]
+                .iter()
+                .map(|p| vec![usize::MAX; rows[g] * rows[p.h]])
+                .collect();
+            for r in 0..rows[g] {
+                let c = row_base[g] + r;
+                for (p, ps) in pairs[first_pair..].iter().zip(&mut pair_slots) {
+                    let s0 = if p.h == g { r } else { 0 };
+                    for s in s0..rows[p.h] {
+                        let row = row_base[p.h] + s;
+                        if row == c {
+                            diagonal[c] = row_idx.len();
+                        }
+                        ps[r * rows[p.h] + s] = row_idx.len() - chunk_start;
+                        row_idx.push(row);
+                    }
+                }
+                col_ptr[c + 1] = row_idx.len();
+            }
+            for (p, ps) in pairs[first_pair..].iter_mut().zip(pair_slots) {
+                p.slots = slots.len();
+                slots.extend(ps);
+            }
+            pair_off.push(pairs.len());
+        }
+        let structure = faer::sparse::SymbolicSparseColMat::new_checked(
+            num_rows,
+            num_rows,
+            col_ptr.clone(),
+            None,
+            row_idx,
+        );
+        let cholesky = SparseCholesky::new(structure.as_ref())?;
+        Ok(Self {
+            groups,
+            rows,
+            row_base,
+            node_off,
+            nodes,
+            jac_off,
+            node_group_off,
+            node_groups,
+            pair_off,
+            pairs,
+            shared,
+            slots,
+            col_ptr,
+            diagonal,
+            cholesky,
+            free: free.to_vec(),
+        })
+    }
+
+    /// Whether this layout still describes `sets` with pins `free`.
+    fn matches(&self, sets: &[&dyn ConstraintSet], free: &[bool]) -> bool {
+        if self.free != free {
+            return false;
+        }
+        let mut k = 0;
+        for (s, set) in sets.iter().enumerate() {
+            for g in 0..set.num_groups() {
+                let gn = set.nodes(g);
+                if !gn.iter().any(|&a| a < free.len() && free[a]) {
+                    continue;
+                }
+                if k >= self.groups.len()
+                    || self.groups[k] != (GroupRef { set: s, group: g })
+                    || &self.nodes[self.node_off[k]..self.node_off[k + 1]] != gn
+                {
+                    return false;
+                }
+                k += 1;
+            }
+        }
+        k == self.groups.len()
+    }
+
+    fn num_rows(&self) -> usize {
+        *self.row_base.last().unwrap_or(&0)
+    }
+
+    fn group_nodes(&self, g: usize) -> &[usize] {
+        &self.nodes[self.node_off[g]..self.node_off[g + 1]]
+    }
+
+    /// Constraint values and local Jacobians of every group, in parallel.
+    fn evaluate(
+        &self,
+        sets: &[&dyn ConstraintSet],
+        y: &[Vector3<f64>],
+        values: &mut Vec<f64>,
+        jacobian: &mut Vec<f64>,
+    ) {
+        values.resize(self.num_rows(), 0.0);
+        jacobian.resize(*self.jac_off.last().unwrap_or(&0), 0.0);
+        let vs = split_at_offsets(values, &self.row_base);
+        let js = split_at_offsets(jacobian, &self.jac_off);
+        vs.into_par_iter()
+            .zip(js)
+            .zip(&self.groups)
+            .for_each(|((v, j), gr)| sets[gr.set].evaluate(gr.group, y, v, j));
+    }
+
+    /// The largest violation over the groups, and the group.
+    fn violation(&self, sets: &[&dyn ConstraintSet], y: &[Vector3<f64>]) -> (f64, usize) {
+        self.groups
+            .par_iter()
+            .enumerate()
+            .map(|(g, gr)| {
+                let v = sets[gr.set].violation(gr.group, y);
+                (if v.is_nan() { f64::INFINITY } else { v }, g)
+            })
+            .reduce(
+                || (0.0, 0),
+                |a, b| {
+                    if b.0 > a.0 || (b.0 == a.0 && b.1 < a.1) {
+                        b
+                    } else {
+                        a
+                    }
+                },
+            )
+    }
+
+    /// `scale · J Minv Jᵀ + shift · I` into `matrix`.
+    fn assemble(
+        &self,
+        jacobian: &[f64],
+        inverse_mass: &[Matrix3<f64>],
+        scale: f64,
+        shift: f64,
+        matrix: &mut Vec<f64>,
+    ) {
+        matrix.resize(*self.col_ptr.last().unwrap_or(&0), 0.0);
+        let chunk_off: Vec<usize> = self.row_base.iter().map(|&r| self.col_ptr[r]).collect();
+        let chunks = split_at_offsets(matrix, &chunk_off);
+        chunks.into_par_iter().enumerate().for_each(|(g, chunk)| {
+            chunk.fill(0.0);
+            let (rg, ng) = (self.rows[g], self.group_nodes(g).len());
+            let jg = &jacobian[self.jac_off[g]..self.jac_off[g + 1]];
+            for p in &self.pairs[self.pair_off[g]..self.pair_off[g + 1]] {
+                let (rh, nh) = (self.rows[p.h], self.group_nodes(p.h).len());
+                let jh = &jacobian[self.jac_off[p.h]..self.jac_off[p.h + 1]];
+                for &(lg, lh, a) in &self.shared[p.shared.0..p.shared.1] {
+                    let minv = &inverse_mass[a];
+                    for r in 0..rg {
+                        let o = r * 3 * ng + 3 * lg;
+                        let u = minv * Vector3::new(jg[o], jg[o + 1], jg[o + 2]);
+                        for s in 0..rh {
+                            let slot = self.slots[p.slots + r * rh + s];
+                            if slot == usize::MAX {
+                                continue;
+                            }
+                            let o = s * 3 * nh + 3 * lh;
+                            chunk[slot] +=
+                                scale * (u.x * jh[o] + u.y * jh[o + 1] + u.z * jh[o + 2]);
+                        }
+                    }
+                }
+            }
+            if shift != 0.0 {
+                for r in 0..rg {
+                    chunk[self.diagonal[self.row_base[g] + r] - self.col_ptr[self.row_base[g]]] +=
+                        shift;
+                }
+            }
+        });
+    }
+
+    /// `Jᵀ μ` per sample (zero at pinned samples).
+    fn transpose_mul(&self, jacobian: &[f64], mu: &[f64], n: usize) -> Vec<Vector3<f64>> {
+        (0..n)
+            .into_par_iter()
+            .map(|a| {
+                let mut u = Vector3::zeros();
+                for &(g, l) in &self.node_groups[self.node_group_off[a]..self.node_group_off[a + 1]]
+                {
+                    let ng = self.group_nodes(g).len();
+                    let jg = &jacobian[self.jac_off[g]..];
+                    for r in 0..self.rows[g] {
+                        let o = r * 3 * ng + 3 * l;
+                        u += Vector3::new(jg[o], jg[o + 1], jg[o + 2]) * mu[self.row_base[g] + r];
+                    }
+                }
+                u
+            })
+            .collect()
+    }
+
+    /// `J v` per constraint row.
+    fn mul(&self, jacobian: &[f64], v: &[Vector3<f64>], out: &mut [f64]) {
+        let outs = split_at_offsets(out, &self.row_base);
+        outs.into_par_iter().enumerate().for_each(|(g, o)| {
+            let gn = self.group_nodes(g);
+            let jg = &jacobian[self.jac_off[g]..self.jac_off[g + 1]];
+            for (r, value) in o.iter_mut().enumerate() {
+                *value = gn
+                    .iter()
+                    .enumerate()
+                    .map(|(l, &a)| {
+                        let k = r * 3 * gn.len() + 3 * l;
+                        jg[k] * v[a].x + jg[k + 1] * v[a].y + jg[k + 2] * v[a].z
+                    })
+                    .sum();
+            }
+        });
+    }
+
+    /// `M + Δt² [Σ λ ∇²g]₊` block by block, inverted; zero at pins.
+    fn regularised_inverse_mass(
+        &self,
+        sets: &[&dyn ConstraintSet],
+        y: &[Vector3<f64>],
+        masses: &[f64],
+        lambda: &[f64],
+        dt2: f64,
+        out: &mut [Matrix3<f64>],
+    ) {
+        let blocks: Vec<Matrix3<f64>> = (0..self.groups.len())
+            .into_par_iter()
+            .map_init(
+                || DMatrix::<f64>::zeros(0, 0),
+                |h, g| {
+                    let gr = self.groups[g];
+                    let n = self.group_nodes(g).len();
+                    if h.nrows() != 3 * n {
+                        *h = DMatrix::zeros(3 * n, 3 * n);
+                    }
+                    let mu = &lambda[self.row_base[g]..self.row_base[g + 1]];
+                    sets[gr.set].hessian(gr.group, y, mu, h.as_view_mut());
+                    (0..n)
+                        .map(|l| h.fixed_view::<3, 3>(3 * l, 3 * l).into_owned())
+                        .collect::<Vec<_>>()
+                },
+            )
+            .flatten()
+            .collect();
+        out.par_iter_mut().enumerate().for_each(|(a, minv)| {
+            if !self.free[a] {
+                *minv = Matrix3::zeros();
+                return;
+            }
+            let mut k = Matrix3::zeros();
+            for &(g, l) in &self.node_groups[self.node_group_off[a]..self.node_group_off[a + 1]] {
+                k += blocks[self.node_off[g] + l];
+            }
+            let mut eigen = SymmetricEigen::new((k + k.transpose()) * 0.5);
+            eigen
+                .eigenvalues
+                .iter_mut()
+                .for_each(|e| *e = 1.0 / (masses[a] + dt2 * e.max(0.0)));
+            *minv = eigen.recompose();
+        });
+    }
+
+    fn factor(&mut self, matrix: &[f64]) -> Result<()> {
+        self.cholesky.factor_with_shift(
+            matrix,
+            ShiftWeights::AbsDiagonal,
+            &ShiftOptions {
+                initial: 1e-12,
+                growth: 100.0,
+                max_attempts: 8,
+            },
+        )?;
+        Ok(())
+    }
+}
+
+fn plain_inverse_mass(masses: &[f64], free: &[bool], out: &mut [Matrix3<f64>]) {
+    for ((minv, &m), &f) in out.iter_mut().zip(masses).zip(free) {
+        *minv = if f {
+            Matrix3::identity() / m
+        } else {
+            Matrix3::zeros()
+        };
+    }
+}
+
+impl Projector {
+    /// A projector with nothing cached.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Forgets the multipliers of the last projection (after the
+    /// constraints changed).
+    pub fn reset_multipliers(&mut self) {
+        self.lambda.clear();
+    }
+
+    /// Projects `x` (the unconstrained step `x₀` on entry) onto `sets` with
+    /// time step `dt`. Samples with `free[a] = false` do not move.
+    ///
+    /// # Errors
+    /// [`IsometryError::ProjectionDiverged`] when the iterates become
+    /// non-finite, or the fallback is on and does not reach the tolerance;
+    /// [`IsometryError::Length`] for mismatched inputs.
+    #[allow(clippy::too_many_arguments)]
+    pub fn project(
+        &mut self,
+        sets: &[&dyn ConstraintSet],
+        x: &mut [Vector3<f64>],
+        masses: &[f64],
+        free: &[bool],
+        dt: f64,
+        options: &ProjectionOptions,
+        step: usize,
+    ) -> Result<ProjectionStats> {
+        let n = x.len();
+        for (name, len) in [("masses", masses.len()), ("free", free.len())] {
+            if len != n {
+                return Err(IsometryError::Length {
+                    name,
+                    len,
+                    expected: n,
+                });
+            }
+        }
+        if !self.layout.as_ref().is_some_and(|l| l.matches(sets, free)) {
+            self.layout = Some(Layout::new(sets, free)?);
+            self.lambda.clear();
+        }
+        let mut layout = self.layout.take().expect("layout was just set");
+        let result = self.project_with(&mut layout, sets, x, masses, free, dt, options, step);
+        self.layout = Some(layout);
+        result
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn project_with(
+        &mut self,
+        layout: &mut Layout,
+        sets: &[&dyn ConstraintSet],
+        x: &mut [Vector3<f64>],
+        masses: &[f64],
+        free: &[bool],
+        dt: f64,
+        options: &ProjectionOptions,
+        step: usize,
+    ) -> Result<ProjectionStats> {
+        let n = x.len();
+        let dt2 = dt * dt;
+        let num_rows = layout.num_rows();
+        if self.lambda.len() != num_rows {
+            self.lambda = vec![0.0; num_rows];
+        }
+        self.inverse_mass.resize(n, Matrix3::zeros());
+        let x0 = x.to_vec();
+        let (initial, mut worst) = layout.violation(sets, x);
+        let mut stats = ProjectionStats {
+            initial_violation: initial,
+            violation: initial,
+            worst_group: worst,
+            ..Default::default()
+        };
+        let diverged = |iterations, violation, worst| IsometryError::ProjectionDiverged {
+            step,
+            iterations,
+            violation,
+            tolerance: options.tolerance,
+            sample: worst,
+        };
+        if !initial.is_finite() {
+            return Err(diverged(0, initial, worst));
+        }
+        let mut violation = initial;
+        let mut lambda_step = vec![0.0; num_rows];
+        let mut stalled = false;
+        while violation > options.tolerance && stats.iterations < options.max_iterations {
+            layout.evaluate(sets, x, &mut self.values, &mut self.jacobian);
+            if options.geometric_stiffness {
+                // The multipliers: this step's so far, else the last step's.
+                let lambda = if stats.iterations == 0 {
+                    &self.lambda
+                } else {
+                    &lambda_step
+                };
+                layout.regularised_inverse_mass(
+                    sets,
+                    x,
+                    masses,
+                    lambda,
+                    dt2,
+                    &mut self.inverse_mass,
+                );
+            } else {
+                plain_inverse_mass(masses, free, &mut self.inverse_mass);
+            }
+            layout.assemble(
+                &self.jacobian,
+                &self.inverse_mass,
+                dt2,
+                0.0,
+                &mut self.matrix,
+            );
+            layout.factor(&self.matrix)?;
+            let mut dlambda = self.values.clone();
+            layout.cholesky.solve_in_place(&mut dlambda);
+            let u = layout.transpose_mul(&self.jacobian, &dlambda, n);
+            x.par_iter_mut().enumerate().for_each(|(a, xa)| {
+                *xa -= self.inverse_mass[a] * u[a] * dt2;
+            });
+            lambda_step
+                .iter_mut()
+                .zip(&dlambda)
+                .for_each(|(l, d)| *l += d);
+            stats.iterations += 1;
+            let (v, w) = layout.violation(sets, x);
+            if !v.is_finite() {
+                return Err(diverged(stats.iterations, v, w));
+            }
+            worst = w;
+            if v >= violation {
+                violation = v;
+                stalled = true;
+                break;
+            }
+            violation = v;
+        }
+        self.lambda = lambda_step;
+        if violation > options.tolerance && options.fallback {
+            stats.fallback = true;
+            let _ = stalled;
+            plain_inverse_mass(masses, free, &mut self.inverse_mass);
+            let (v, w, it) = self.augmented_lagrangian(layout, sets, x, &x0, masses, options)?;
+            stats.fallback_iterations = it;
+            violation = v;
+            worst = w;
+            if !(violation <= options.tolerance) {
+                return Err(diverged(stats.iterations + it, violation, worst));
+            }
+        }
+        stats.violation = violation;
+        stats.worst_group = worst;
+        stats.converged = violation <= options.tolerance;
+        Ok(stats)
+    }
+
+    /// `min ½‖x − x₀‖²_M s.t. C(x) = 0` by the method of multipliers with
+    /// Gauss–Newton inner steps and a backtracking line search on
+    /// `Φ = ½‖x − x₀‖²_M + μᵀC + (ρ/2)‖C‖²`. Returns the final violation,
+    /// the worst group and the Gauss–Newton iterations done.
+    fn augmented_lagrangian(
+        &mut self,
+        layout: &mut Layout,
+        sets: &[&dyn ConstraintSet],
+        x: &mut [Vector3<f64>],
+        x0: &[Vector3<f64>],
+        masses: &[f64],
+        options: &ProjectionOptions,
+    ) -> Result<(f64, usize, usize)> {
+        let n = x.len();
+        let num_rows = layout.num_rows();
+        let mut mu = vec![0.0; num_rows];
+        let mut iterations = 0;
+        // ρ from the scale of J M⁻¹ Jᵀ: 1/ρ is 10⁻³ of its mean diagonal.
+        layout.evaluate(sets, x, &mut self.values, &mut self.jacobian);
+        layout.assemble(
+            &self.jacobian,
+            &self.inverse_mass,
+            1.0,
+            0.0,
+            &mut self.matrix,
+        );
+        let mean_diag =
+            layout.diagonal.iter().map(|&k| self.matrix[k]).sum::<f64>() / num_rows.max(1) as f64;
+        let mut rho = 1e3 / mean_diag.max(f64::MIN_POSITIVE);
+        let (mut violation, mut worst) = layout.violation(sets, x);
+        let merit = |layout: &Layout,
+                     values: &mut Vec<f64>,
+                     jacobian: &mut Vec<f64>,
+                     y: &[Vector3<f64>],
+                     mu: &[f64],
+                     rho: f64| {
+            layout.evaluate(sets, y, values, jacobian);
+            let kinetic: f64 = y
+                .iter()
+                .zip(x0)
+                .zip(masses)
+                .zip(&layout.free)
+                .filter(|(_, f)| **f)
+                .map(|(((a, b), m), _)| 0.5 * m * (a - b).norm_squared())
+                .sum();
+            kinetic
+                + values
+                    .iter()
+                    .zip(mu)
+                    .map(|(c, m)| m * c + 0.5 * rho * c * c)
+                    .sum::<f64>()
+        };
+        let mut trial = x.to_vec();
+        for _ in 0..options.max_fallback_iterations {
+            let previous = violation;
+            for _ in 0..4 {
+                let phi = merit(layout, &mut self.values, &mut self.jacobian, x, &mu, rho);
+                // G = M(x − x₀) + Jᵀ(μ + ρC); u = M⁻¹G.
+                let weights: Vec<f64> = self
+                    .values
+                    .iter()
+                    .zip(&mu)
+                    .map(|(c, m)| m + rho * c)
+                    .collect();
+                let jt = layout.transpose_mul(&self.jacobian, &weights, n);
+                let grad: Vec<Vector3<f64>> = (0..n)
+                    .map(|a| {
+                        if layout.free[a] {
+                            (x[a] - x0[a]) * masses[a] + jt[a]
+                        } else {
+                            Vector3::zeros()
+                        }
+                    })
+                    .collect();
+                let u: Vec<Vector3<f64>> = (0..n).map(|a| self.inverse_mass[a] * grad[a]).collect();
+                layout.assemble(
+                    &self.jacobian,
+                    &self.inverse_mass,
+                    1.0,
+                    1.0 / rho,
+                    &mut self.matrix,
+                );
+                layout.factor(&self.matrix)?;
+                let mut w = vec![0.0; num_rows];
+                layout.mul(&self.jacobian, &u, &mut w);
+                layout.cholesky.solve_in_place(&mut w);
+                let jw = layout.transpose_mul(&self.jacobian, &w, n);
+                let dx: Vec<Vector3<f64>> = (0..n)
+                    .map(|a| self.inverse_mass[a] * jw[a] - u[a])
+                    .collect();
+                let slope: f64 = grad.iter().zip(&dx).map(|(g, d)| g.dot(d)).sum();
+                iterations += 1;
+                if slope >= 0.0 {
+                    break;
+                }
+                let mut t = 1.0;
+                let mut accepted = false;
+                for _ in 0..30 {
+                    for a in 0..n {
+                        trial[a] = x[a] + dx[a] * t;
+                    }
+                    let phi_t = merit(
+                        layout,
+                        &mut self.values,
+                        &mut self.jacobian,
+                        &trial,
+                        &mu,
+                        rho,
+                    );
+                    if phi_t <= phi + 1e-4 * t * slope {
+                        accepted = true;
+                        break;
+                    }
+                    t *= 0.5;
+                }
+                if !accepted {
+                    break;
+                }
+                x.copy_from_slice(&trial);
+                if -slope <= 1e-14 * phi.abs().max(f64::MIN_POSITIVE) {
+                    break;
+                }
+            }
+            (violation, worst) = layout.violation(sets, x);
+            if !violation.is_finite() || violation <= options.tolerance {
+                break;
+            }
+            layout.evaluate(sets, x, &mut self.values, &mut self.jacobian);
+            mu.iter_mut()
+                .zip(&self.values)
+                .for_each(|(m, c)| *m += rho * c);
+            if violation > 0.25 * previous {
+                rho *= 10.0;
+            }
+        }
+        Ok((violation, worst, iterations))
+    }
+}

@@ -1,0 +1,222 @@
+//! Samples of a flat-at-rest sheet: rest positions, neighbourhoods, rest
+//! coordinates and lumped masses (thesis §3.2).
+
+use geom_common::TriMesh;
+use geom_common::laplacian::barycentric_areas;
+use geom_common::neighborhood::Neighborhoods;
+use geom_common::tangent_plane::{RestCoordinates, plane_fit};
+use nalgebra::{Vector2, Vector3};
+
+use crate::error::{IsometryError, Result};
+
+/// How the neighbourhoods 𝒩ᵢ are chosen (thesis §3.2: "a threshold
+/// distance … graph distance on a user-provided input triangle mesh").
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum NeighbourhoodRule {
+    /// The `k` nearest other samples.
+    KNearest(usize),
+    /// All samples within this rest distance.
+    Radius(f64),
+    /// The mesh vertices within `k` edge hops (needs a mesh).
+    MeshRing(usize),
+}
+
+/// The samples of a sheet, ready for the constraints and the dynamics.
+#[derive(Debug, Clone)]
+pub struct Samples {
+    rest: Vec<Vector3<f64>>,
+    areas: Vec<f64>,
+    masses: Vec<f64>,
+    coordinates: RestCoordinates<2>,
+    mesh: Option<TriMesh>,
+}
+
+impl Samples {
+    /// The vertices of a flat-at-rest mesh as samples: rest coordinates by a
+    /// tangent-plane fit of each neighbourhood, masses `ρ_A · Aᵢ` from the
+    /// barycentric areas and the areal density `ρ_A` (kg/m²).
+    ///
+    /// # Errors
+    /// [`IsometryError::InvalidParameter`] for a non-positive density or
+    /// radius, and neighbourhood errors (coincident vertices).
+    pub fn from_mesh(mesh: &TriMesh, rule: NeighbourhoodRule, areal_density: f64) -> Result<Self> {
+        crate::error::positive("areal_density", areal_density)?;
+        let neighbourhoods = neighbourhoods(mesh.positions(), Some(mesh), rule)?;
+        let coordinates = plane_fit(mesh.positions(), &neighbourhoods).coordinates;
+        let areas = barycentric_areas(mesh);
+        Ok(Self::assemble(
+            mesh.positions().to_vec(),
+            areas,
+            areal_density,
+            coordinates,
+            Some(mesh.clone()),
+        ))
+    }
+
+    /// A garment: the mesh's vertices as samples, rest coordinates from its
+    /// flat sewing pattern (texture coordinates, in metres), `Xⱼⁱ = uvⱼ −
+    /// uvᵢ` (thesis §3.2). A vertex on a seam has several pattern
+    /// coordinates; neighbourhoods that contain one fall back to the plane fit
+    /// of the (sewn) rest positions. Masses from the barycentric areas.
+    ///
+    /// # Errors
+    /// [`IsometryError::MissingPattern`] if the mesh has no texture
+    /// coordinates, [`IsometryError::UnpatternedVertex`] if a vertex has
+    /// none, and the errors of [`Samples::from_mesh`].
+    pub fn from_garment(
+        mesh: &TriMesh,
+        rule: NeighbourhoodRule,
+        areal_density: f64,
+    ) -> Result<Self> {
+        crate::error::positive("areal_density", areal_density)?;
+        let tex = mesh.tex_coords().ok_or(IsometryError::MissingPattern)?;
+        let n = mesh.num_vertices();
+        let mut uv: Vec<Option<Vector2<f64>>> = vec![None; n];
+        let mut seam = vec![false; n];
+        for (face, tface) in mesh.faces().iter().zip(&tex.faces) {
+            for (&v, &t) in face.iter().zip(tface) {
+                match uv[v] {
+                    None => uv[v] = Some(tex.uvs[t]),
+                    Some(existing) if existing != tex.uvs[t] => seam[v] = true,
+                    Some(_) => {}
+                }
+            }
+        }
+        let uv: Vec<Vector2<f64>> = uv
+            .into_iter()
+            .enumerate()
+            .map(|(vertex, u)| u.ok_or(IsometryError::UnpatternedVertex { vertex }))
+            .collect::<Result<_>>()?;
+        let neighbourhoods = neighbourhoods(mesh.positions(), Some(mesh), rule)?;
+        let fitted = plane_fit(mesh.positions(), &neighbourhoods).coordinates;
+        let coordinates = neighbourhoods
+            .iter()
+            .flat_map(|(i, nb)| {
+                let on_seam = seam[i] || nb.iter().any(|&j| seam[j]);
+                let fitted = fitted.coordinates(i);
+                let uv = &uv;
+                nb.iter().enumerate().map(
+                    move |(a, &j)| {
+                        if on_seam { fitted[a] } else { uv[j] - uv[i] }
+                    },
+                )
+            })
+            .collect();
+        let coordinates = RestCoordinates::from_parts(&neighbourhoods, coordinates);
+        Ok(Self::assemble(
+            mesh.positions().to_vec(),
+            barycentric_areas(mesh),
+            areal_density,
+            coordinates,
+            Some(mesh.clone()),
+        ))
+    }
+
+    /// A bare point cloud sampling a flat-at-rest sheet of total rest area
+    /// `area`: every sample gets the area `area / N`; rest coordinates by
+    /// plane fit.
+    ///
+    /// # Errors
+    /// [`IsometryError::InvalidParameter`] for [`NeighbourhoodRule::MeshRing`]
+    /// (no mesh) or non-positive parameters, and neighbourhood errors.
+    pub fn from_point_cloud(
+        points: &[Vector3<f64>],
+        rule: NeighbourhoodRule,
+        area: f64,
+        areal_density: f64,
+    ) -> Result<Self> {
+        crate::error::positive("area", area)?;
+        crate::error::positive("areal_density", areal_density)?;
+        let neighbourhoods = neighbourhoods(points, None, rule)?;
+        let coordinates = plane_fit(points, &neighbourhoods).coordinates;
+        let areas = vec![area / points.len() as f64; points.len()];
+        Ok(Self::assemble(
+            points.to_vec(),
+            areas,
+            areal_density,
+            coordinates,
+            None,
+        ))
+    }
+
+    fn assemble(
+        rest: Vec<Vector3<f64>>,
+        areas: Vec<f64>,
+        areal_density: f64,
+        coordinates: RestCoordinates<2>,
+        mesh: Option<TriMesh>,
+    ) -> Self {
+        let masses = areas.iter().map(|a| a * areal_density).collect();
+        Self {
+            rest,
+            areas,
+            masses,
+            coordinates,
+            mesh,
+        }
+    }
+
+    /// Number of samples N.
+    pub fn len(&self) -> usize {
+        self.rest.len()
+    }
+
+    /// Whether there are no samples.
+    pub fn is_empty(&self) -> bool {
+        self.rest.is_empty()
+    }
+
+    /// Rest positions.
+    pub fn rest_positions(&self) -> &[Vector3<f64>] {
+        &self.rest
+    }
+
+    /// Lumped rest areas Aᵢ.
+    pub fn areas(&self) -> &[f64] {
+        &self.areas
+    }
+
+    /// Lumped masses mᵢ.
+    pub fn masses(&self) -> &[f64] {
+        &self.masses
+    }
+
+    /// Per-neighbourhood rest coordinates Xⱼⁱ.
+    pub fn rest_coordinates(&self) -> &RestCoordinates<2> {
+        &self.coordinates
+    }
+
+    /// The neighbourhoods 𝒩ᵢ.
+    pub fn neighbourhoods(&self) -> &Neighborhoods {
+        self.coordinates.neighbourhoods()
+    }
+
+    /// The mesh the samples came from, if any.
+    pub fn mesh(&self) -> Option<&TriMesh> {
+        self.mesh.as_ref()
+    }
+}
+
+fn neighbourhoods(
+    points: &[Vector3<f64>],
+    mesh: Option<&TriMesh>,
+    rule: NeighbourhoodRule,
+) -> Result<Neighborhoods> {
+    Ok(match rule {
+        NeighbourhoodRule::KNearest(k) => Neighborhoods::k_nearest(points, k)?,
+        NeighbourhoodRule::Radius(r) => {
+            crate::error::positive("radius", r)?;
+            Neighborhoods::within_radius(points, r)?
+        }
+        NeighbourhoodRule::MeshRing(k) => match mesh {
+            Some(mesh) => Neighborhoods::mesh_k_ring(mesh.topology(), k),
+            None => {
+                return Err(IsometryError::InvalidParameter {
+                    name: "mesh ring",
+                    value: k as f64,
+                    reason: "a point cloud has no mesh; use k-nearest or radius neighbourhoods",
+                });
+            }
+        },
+    })
+}

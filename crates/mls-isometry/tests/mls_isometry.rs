@@ -1,0 +1,3 @@
+//! Integration tests of `mls-isometry`.
+
+mod mls_isometry_tests;

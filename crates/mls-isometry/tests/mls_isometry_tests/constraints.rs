@@ -1,0 +1,182 @@
+//! Constraint values and derivatives (thesis eq. 3.2) against finite
+//! differences; invariance; the isometric cylinder.
+
+use geom_common::testing::{check_gradient, check_hessian};
+use mls_isometry::constraints::{ConstraintSet, constraint_values, max_violation};
+use mls_isometry::{EdgeConstraints, IsometryConstraints};
+use nalgebra::{DMatrix, Vector3};
+
+use super::*;
+
+/// The global gradient of `Σ_r w_r g_r` of group `g`.
+fn weighted_gradient(set: &dyn ConstraintSet, g: usize, y: &[Vector3<f64>], w: &[f64]) -> Vec<f64> {
+    let nodes = set.nodes(g);
+    let rows = set.rows();
+    let mut values = vec![0.0; rows];
+    let mut jac = vec![0.0; rows * 3 * nodes.len()];
+    set.evaluate(g, y, &mut values, &mut jac);
+    let mut out = vec![0.0; 3 * y.len()];
+    for r in 0..rows {
+        for (a, &node) in nodes.iter().enumerate() {
+            for k in 0..3 {
+                out[3 * node + k] += w[r] * jac[r * 3 * nodes.len() + 3 * a + k];
+            }
+        }
+    }
+    out
+}
+
+fn weighted_value(set: &dyn ConstraintSet, g: usize, y: &[Vector3<f64>], w: &[f64]) -> f64 {
+    let nodes = set.nodes(g);
+    let mut values = vec![0.0; set.rows()];
+    let mut jac = vec![0.0; set.rows() * 3 * nodes.len()];
+    set.evaluate(g, y, &mut values, &mut jac);
+    values.iter().zip(w).map(|(v, w)| v * w).sum()
+}
+
+fn hessian_times(
+    set: &dyn ConstraintSet,
+    g: usize,
+    y: &[Vector3<f64>],
+    w: &[f64],
+    d: &[f64],
+) -> Vec<f64> {
+    let nodes = set.nodes(g);
+    let mut h = DMatrix::zeros(3 * nodes.len(), 3 * nodes.len());
+    set.hessian(g, y, w, h.as_view_mut());
+    let local: Vec<f64> = nodes
+        .iter()
+        .flat_map(|&a| [d[3 * a], d[3 * a + 1], d[3 * a + 2]])
+        .collect();
+    let hd = h * nalgebra::DVector::from_vec(local);
+    let mut out = vec![0.0; d.len()];
+    for (a, &node) in nodes.iter().enumerate() {
+        for k in 0..3 {
+            out[3 * node + k] += hd[3 * a + k];
+        }
+    }
+    out
+}
+
+/// Checks every row of a few groups: gradient and Hessian to 1e-6 relative.
+fn check_set(set: &dyn ConstraintSet, y: &[Vector3<f64>], groups: &[usize]) {
+    let x = flatten(y);
+    for &g in groups {
+        for r in 0..set.rows() {
+            let mut w = vec![0.0; set.rows()];
+            w[r] = 1.0;
+            check_gradient(
+                |x| weighted_value(set, g, &unflatten(x), &w),
+                |x| weighted_gradient(set, g, &unflatten(x), &w),
+                &x,
+                17 + g as u64,
+            )
+            .assert_ok(1e-6);
+        }
+        let w = [0.7, -1.3, 0.4];
+        let w = &w[..set.rows()];
+        check_hessian(
+            |x| weighted_gradient(set, g, &unflatten(x), w),
+            |x, d| hessian_times(set, g, &unflatten(x), w, d),
+            &x,
+            None,
+            31 + g as u64,
+        )
+        .assert_ok(1e-6);
+    }
+}
+
+#[test]
+fn mls_gradients_and_hessians_match_finite_differences() {
+    let mesh = sheet(1.0, 5, 0.3, 3);
+    let (samples, c) = mls(&mesh, 1);
+    let y = perturbed(&onto_cylinder(samples.rest_positions(), 0.4), 0.03, 5);
+    // corner, edge and interior samples
+    check_set(&c, &y, &[0, 3, 14, 20, 35]);
+}
+
+#[test]
+fn mls_gradient_is_the_closed_form_of_eq_3_2() {
+    // ∇g_tr = 2F (XWXᵀ)⁻¹XW: for neighbour j the column is 2F (XWXᵀ)⁻¹ X_j m_j.
+    let mesh = sheet(1.0, 4, 0.2, 9);
+    let (samples, c) = mls(&mesh, 1);
+    let y = perturbed(samples.rest_positions(), 0.05, 2);
+    let i = 12;
+    let nb = samples.neighbourhoods().neighbours(i);
+    let xs = samples.rest_coordinates().coordinates(i);
+    let m = samples.masses();
+    let mut moment = nalgebra::Matrix2::zeros();
+    for (a, &j) in nb.iter().enumerate() {
+        moment += xs[a] * xs[a].transpose() * m[j];
+    }
+    let inv = moment.try_inverse().unwrap();
+    let f = c.deformation_gradient(i, &y);
+    let cc = f.transpose() * f;
+    let adj = nalgebra::Matrix2::new(cc[(1, 1)], -cc[(0, 1)], -cc[(1, 0)], cc[(0, 0)]);
+    let mut values = [0.0; 2];
+    let mut jac = vec![0.0; 2 * 3 * (nb.len() + 1)];
+    c.evaluate(i, &y, &mut values, &mut jac);
+    let row = 3 * (nb.len() + 1);
+    for (a, &j) in nb.iter().enumerate() {
+        let tr = f * inv * xs[a] * (2.0 * m[j]);
+        let det = f * adj * inv * xs[a] * (2.0 * m[j]);
+        for k in 0..3 {
+            assert!((jac[3 * (a + 1) + k] - tr[k]).abs() < 1e-12);
+            assert!((jac[row + 3 * (a + 1) + k] - det[k]).abs() < 1e-12);
+        }
+    }
+    assert!((values[0] - (cc.trace() - 2.0)).abs() < 1e-12);
+    assert!((values[1] - (cc.determinant() - 1.0)).abs() < 1e-12);
+}
+
+#[test]
+fn edge_gradients_and_hessians_match_finite_differences() {
+    let mesh = sheet(1.0, 4, 0.3, 3);
+    let c = EdgeConstraints::from_mesh(&mesh).unwrap();
+    let y = perturbed(mesh.positions(), 0.05, 8);
+    check_set(&c, &y, &[0, 7, 20]);
+}
+
+#[test]
+fn constraints_vanish_under_rigid_motions_and_are_invariant() {
+    let mesh = sheet(1.0, 6, 0.3, 4);
+    let (samples, c) = mls(&mesh, 2);
+    let e = EdgeConstraints::from_mesh(&mesh).unwrap();
+    let moved = rigid(samples.rest_positions());
+    for set in [&c as &dyn ConstraintSet, &e] {
+        let (v, _) = max_violation(set, &moved);
+        assert!(v < 1e-12, "violation at a rigid motion {v}");
+        assert!(
+            constraint_values(set, &moved)
+                .iter()
+                .all(|g| g.abs() < 1e-12)
+        );
+        // At a deformed state, values do not change under a rigid motion.
+        let y = perturbed(samples.rest_positions(), 0.05, 1);
+        let a = constraint_values(set, &y);
+        let b = constraint_values(set, &rigid(&y));
+        for (p, q) in a.iter().zip(&b) {
+            assert!((p - q).abs() < 1e-12);
+        }
+    }
+}
+
+/// Largest MLS and edge violations of the isometric cylinder wrap of an
+/// irregular sheet with `cells` cells.
+fn cylinder_violations(cells: usize) -> (f64, f64) {
+    let mesh = sheet(1.0, cells, 0.3, 11);
+    let (samples, c) = mls(&mesh, 1);
+    let y = onto_cylinder(samples.rest_positions(), 0.5);
+    let e = EdgeConstraints::from_mesh(&mesh).unwrap();
+    (max_violation(&c, &y).0, max_violation(&e, &y).0)
+}
+
+#[test]
+fn isometric_cylinder_leaves_mls_constraints_at_second_order() {
+    // Halving h divides the MLS violation by ≈ 4: asserted > 3 (observed in
+    // docs/isometry.md).
+    let (coarse, _) = cylinder_violations(8);
+    let (fine, _) = cylinder_violations(16);
+    let rate = (coarse / fine).log2();
+    assert!(rate > 1.6, "rate {rate}: {coarse:e} → {fine:e}");
+}
