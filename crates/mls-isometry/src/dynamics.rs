@@ -268,9 +268,9 @@ impl Simulation {
                     .solve_in_place(&mut rhs[k * count..(k + 1) * count]);
             }
         }
-        for a in 0..self.x.len() {
-            if let Some(r) = self.reduced[a] {
-                x0[a] = Vector3::new(rhs[r], rhs[count + r], rhs[2 * count + r]);
+        for (xa, ra) in x0.iter_mut().zip(&self.reduced) {
+            if let Some(r) = *ra {
+                *xa = Vector3::new(rhs[r], rhs[count + r], rhs[2 * count + r]);
             }
         }
         x0

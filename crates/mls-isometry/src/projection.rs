@@ -12,9 +12,13 @@
 //! Lagrangian with the accumulated multipliers `λ = Σ δλ`. To keep the
 //! constraint-space matrix as sparse as `J M⁻¹ Jᵀ`, the geometric stiffness is
 //! restricted to its 3×3 diagonal blocks, whose negative eigenvalues are
-//! dropped, so `M̃` stays block diagonal and positive definite. (Unlike the
-//! plain step, the regularised step does not conserve linear momentum
-//! exactly.) Pinned samples have `M̃⁻¹ = 0`.
+//! dropped, so `M̃` stays block diagonal and positive definite. This is an
+//! approximation of Tournier et al.'s regularisation, and it is off by
+//! default: Fast Projections does not solve the stationarity equation, so
+//! the metric `M̃` changes the projected point itself (and linear momentum
+//! is no longer conserved exactly); in the locking square it changed the
+//! motion by tens of percent (docs/isometry.md). Pinned samples have
+//! `M̃⁻¹ = 0`.
 //!
 //! When the violation stops decreasing, or after `max_iterations`, the
 //! projection switches to a true projection `min ½‖x − x₀‖²_M s.t. C(x) = 0`
@@ -33,6 +37,15 @@ use rayon::prelude::*;
 use crate::constraints::ConstraintSet;
 use crate::error::{IsometryError, Result};
 
+/// Consecutive Fast Projections iterations that do not decrease the
+/// violation after which it counts as stalled. (The first iteration may
+/// increase it: near a flat state the constraints are quadratic in the normal
+/// displacement, and Newton-type steps then converge linearly with rate ½.)
+const STALL_ITERATIONS: usize = 2;
+
+/// Halvings of a Fast Projections step that increases the violation.
+const BACKTRACKS: usize = 3;
+
 /// Options of [`Projector::project`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ProjectionOptions {
@@ -41,7 +54,9 @@ pub struct ProjectionOptions {
     pub tolerance: f64,
     /// Fast Projections iterations before the fallback.
     pub max_iterations: usize,
-    /// Regularise with the geometric stiffness (default on).
+    /// Regularise with the block-diagonal geometric stiffness (default off:
+    /// see the module docs; it changes the metric of the projection and in
+    /// the locking-square runs of docs/isometry.md changed the motion).
     pub geometric_stiffness: bool,
     /// Fall back to the augmented Lagrangian when Fast Projections stalls
     /// (default on). Without it a stalled projection is returned as is,
@@ -56,7 +71,7 @@ impl Default for ProjectionOptions {
         Self {
             tolerance: 1e-2,
             max_iterations: 10,
-            geometric_stiffness: true,
+            geometric_stiffness: false,
             fallback: true,
             max_fallback_iterations: 30,
         }
@@ -122,8 +137,7 @@ struct Layout {
 }
 
 /// Reusable state of the projection: the cached pattern, buffers, and the
-/// multipliers of the last projection (the first estimate of the geometric
-/// stiffness).
+/// multipliers of the last projection.
 #[derive(Default)]
 pub struct Projector {
     layout: Option<Layout>,
@@ -535,6 +549,13 @@ impl Projector {
         Self::default()
     }
 
+    /// The accumulated Fast Projections multipliers `λ = Σ δλ` of the last
+    /// projection, one per constraint row of the groups with a free sample
+    /// (empty before the first projection).
+    pub fn multipliers(&self) -> &[f64] {
+        &self.lambda
+    }
+
     /// Forgets the multipliers of the last projection (after the
     /// constraints changed).
     pub fn reset_multipliers(&mut self) {
@@ -618,16 +639,13 @@ impl Projector {
         }
         let mut violation = initial;
         let mut lambda_step = vec![0.0; num_rows];
-        let mut stalled = false;
+        // Consecutive iterations that did not decrease the violation.
+        let mut increases = 0;
         while violation > options.tolerance && stats.iterations < options.max_iterations {
             layout.evaluate(sets, x, &mut self.values, &mut self.jacobian);
             if options.geometric_stiffness {
-                // The multipliers: this step's so far, else the last step's.
-                let lambda = if stats.iterations == 0 {
-                    &self.lambda
-                } else {
-                    &lambda_step
-                };
+                // The multipliers accumulated in this projection so far.
+                let lambda = &lambda_step;
                 layout.regularised_inverse_mass(
                     sets,
                     x,
@@ -650,36 +668,61 @@ impl Projector {
             let mut dlambda = self.values.clone();
             layout.cholesky.solve_in_place(&mut dlambda);
             let u = layout.transpose_mul(&self.jacobian, &dlambda, n);
-            x.par_iter_mut().enumerate().for_each(|(a, xa)| {
-                *xa -= self.inverse_mass[a] * u[a] * dt2;
-            });
+            let dx: Vec<Vector3<f64>> = (0..n)
+                .into_par_iter()
+                .map(|a| self.inverse_mass[a] * u[a] * -dt2)
+                .collect();
+            // Step control: halve the step while that lowers the violation.
+            let start = x.to_vec();
+            let (mut t, mut v, mut w) = (1.0, f64::INFINITY, 0);
+            for _ in 0..=BACKTRACKS {
+                for a in 0..n {
+                    x[a] = start[a] + dx[a] * t;
+                }
+                let (vt, wt) = layout.violation(sets, x);
+                if vt < v {
+                    (v, w) = (vt, wt);
+                } else {
+                    t *= 2.0;
+                    break;
+                }
+                if vt < violation {
+                    break;
+                }
+                t *= 0.5;
+            }
+            for a in 0..n {
+                x[a] = start[a] + dx[a] * t;
+            }
             lambda_step
                 .iter_mut()
                 .zip(&dlambda)
-                .for_each(|(l, d)| *l += d);
+                .for_each(|(l, d)| *l += t * d);
             stats.iterations += 1;
-            let (v, w) = layout.violation(sets, x);
             if !v.is_finite() {
                 return Err(diverged(stats.iterations, v, w));
             }
             worst = w;
-            if v >= violation {
-                violation = v;
-                stalled = true;
-                break;
+            if v < violation {
+                increases = 0;
+            } else {
+                increases += 1;
+                if increases >= STALL_ITERATIONS {
+                    violation = v;
+                    break;
+                }
             }
             violation = v;
         }
         self.lambda = lambda_step;
         if violation > options.tolerance && options.fallback {
             stats.fallback = true;
-            let _ = stalled;
             plain_inverse_mass(masses, free, &mut self.inverse_mass);
             let (v, w, it) = self.augmented_lagrangian(layout, sets, x, &x0, masses, options)?;
             stats.fallback_iterations = it;
             violation = v;
             worst = w;
-            if !(violation <= options.tolerance) {
+            if violation.is_nan() || violation > options.tolerance {
                 return Err(diverged(stats.iterations + it, violation, worst));
             }
         }

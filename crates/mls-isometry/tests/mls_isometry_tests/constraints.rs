@@ -2,8 +2,8 @@
 //! differences; invariance; the isometric cylinder.
 
 use geom_common::testing::{check_gradient, check_hessian};
+use mls_isometry::EdgeConstraints;
 use mls_isometry::constraints::{ConstraintSet, constraint_values, max_violation};
-use mls_isometry::{EdgeConstraints, IsometryConstraints};
 use nalgebra::{DMatrix, Vector3};
 
 use super::*;

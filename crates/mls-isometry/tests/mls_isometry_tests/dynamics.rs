@@ -1,1 +1,138 @@
+//! Projection and time stepping: momentum, pins, DOF counts.
+
+use geom_common::laplacian::CotanLaplacian;
+use mls_isometry::constraints::{ConstraintSet, dense_jacobian};
+use mls_isometry::{
+    CouplingConstraints, EdgeConstraints, ProjectionOptions, Projector, QuadraticBending,
+    Simulation, StepOptions, bending_modulus,
+};
+use nalgebra::Vector3;
+
 use super::*;
+
+fn momentum(x: &[Vector3<f64>], m: &[f64]) -> Vector3<f64> {
+    x.iter().zip(m).map(|(p, &w)| p * w).sum()
+}
+
+#[test]
+fn one_projection_conserves_linear_momentum() {
+    // No pins, no gravity: every constraint is translation invariant, so
+    // Σ m Δx = −Δt² Σ_a (Jᵀδλ)_a = 0 (to round-off, 1e-12 relative).
+    let mesh = sheet(1.0, 6, 0.3, 2);
+    let (samples, c) = mls(&mesh, 1);
+    let m = samples.masses();
+    let mut x = perturbed(&onto_cylinder(samples.rest_positions(), 0.6), 0.01, 4);
+    let before = momentum(&x, m);
+    let mut p = Projector::new();
+    let options = ProjectionOptions {
+        tolerance: 1e-2,
+        fallback: false,
+        ..Default::default()
+    };
+    let stats = p
+        .project(&[&c], &mut x, m, &vec![true; m.len()], 1e-3, &options, 0)
+        .unwrap();
+    assert!(
+        stats.iterations >= 1 && stats.violation < stats.initial_violation,
+        "{stats:?}"
+    );
+    let moved: f64 = x
+        .iter()
+        .zip(&perturbed(
+            &onto_cylinder(samples.rest_positions(), 0.6),
+            0.01,
+            4,
+        ))
+        .map(|(a, b)| (a - b).norm())
+        .fold(0.0, f64::max);
+    let total: f64 = m.iter().sum();
+    assert!(
+        (momentum(&x, m) - before).norm() < 1e-12 * total * moved.max(1.0),
+        "{} vs {}",
+        momentum(&x, m),
+        before
+    );
+}
+
+#[test]
+fn pins_and_couplings_hold() {
+    // A sheet with one pinned corner and a coupling holding the average of
+    // the opposite corner's cell at a moving target.
+    let cells = 6;
+    let mesh = sheet(0.5, cells, 0.2, 5);
+    let (samples, c) = mls(&mesh, 2);
+    let n = samples.len();
+    let corner = n - 1;
+    let nodes = vec![vec![corner, corner - 1, corner - cells - 1]];
+    let start = nodes[0]
+        .iter()
+        .map(|&a| samples.rest_positions()[a])
+        .sum::<Vector3<f64>>()
+        / 3.0;
+    let coupling =
+        CouplingConstraints::new(n, nodes, vec![vec![1.0, 1.0, 1.0]], vec![start], 0.05).unwrap();
+    let bending = QuadraticBending::new(
+        bending_modulus(1e6, 1e-3, 0.3),
+        &CotanLaplacian::new(&mesh),
+        samples.areas(),
+    )
+    .unwrap();
+    let mut sim = Simulation::new(
+        samples.rest_positions().to_vec(),
+        samples.masses().to_vec(),
+        Box::new(c),
+        Some(bending),
+        &[0],
+        StepOptions::default(),
+    )
+    .unwrap();
+    sim.set_coupling(Some(coupling));
+    for s in 0..100 {
+        let target = start + Vector3::new(0.0, 0.0, 0.03 * (s as f64 / 100.0));
+        sim.coupling_mut().unwrap().set_target(0, target);
+        let stats = sim.step().unwrap();
+        assert!(stats.projection.converged);
+    }
+    let coupling = sim.coupling_mut().unwrap().clone();
+    let x = sim.positions();
+    assert_eq!(x[0], samples.rest_positions()[0]);
+    let residual = (coupling.average(0, x) - coupling.target(0)).norm() / 0.05;
+    assert!(residual <= 1e-2, "{residual}");
+}
+
+/// `dim null(J) − 6` by SVD, singular values below 1e-9 σ_max counted as 0.
+fn free_modes(set: &dyn ConstraintSet, y: &[Vector3<f64>]) -> usize {
+    let j = dense_jacobian(set, y);
+    let svd = j.clone().svd(false, false);
+    let max = svd.singular_values.max();
+    let rank = svd
+        .singular_values
+        .iter()
+        .filter(|&&s| s > 1e-9 * max)
+        .count();
+    3 * y.len() - rank - 6
+}
+
+#[test]
+fn dof_count_is_about_n_for_mls_and_the_boundary_for_edges() {
+    // At a generic curved state (a cylinder wrap of an irregular sheet plus
+    // noise), MLS leaves ≈ N free modes (2N constraints on 3N DOFs), per-edge
+    // constraints about as many as there are boundary vertices (|E| = 3N −
+    // B − 3).
+    let mesh = sheet(1.0, 6, 0.3, 6);
+    let n = mesh.num_vertices();
+    let boundary = mesh.topology().boundary_loops()[0].len();
+    let (samples, c) = mls(&mesh, 1);
+    let y = perturbed(&onto_cylinder(samples.rest_positions(), 0.7), 0.02, 3);
+    let e = EdgeConstraints::from_mesh(&mesh).unwrap();
+    let mls_modes = free_modes(&c, &y);
+    let edge_modes = free_modes(&e, &y);
+    assert!(
+        mls_modes + 6 >= n && mls_modes <= n + 6,
+        "{mls_modes} vs N = {n}"
+    );
+    assert!(
+        edge_modes + 6 >= boundary && edge_modes <= boundary + 6,
+        "{edge_modes} vs boundary = {boundary}"
+    );
+}
