@@ -150,10 +150,12 @@ fn solve(
             };
             crate::experiments::shell::run(s, *mesh, out, recording, interrupt)
         }
-        Scene::Isometry(_) => bail!(
-            "the `isometry` solver (mls-isometry) is not built yet: `dreb validate` checks this \
-             scene, `dreb run` will run it once the solver lands"
-        ),
+        Scene::Isometry(s) => {
+            let Geometry::Mesh(mesh) = geometry else {
+                bail!("an isometry scene needs a mesh, not a point cloud")
+            };
+            crate::experiments::isometry::run(s, *mesh, out, recording, interrupt)
+        }
         Scene::Veo(_) => bail!(
             "the `veo` solver (veo-quasistatic) is not built yet: `dreb validate` checks this \
              scene, `dreb run` will run it once the solver lands"

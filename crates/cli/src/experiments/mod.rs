@@ -1,3 +1,4 @@
 //! Solver runs, one module per scene kind.
 
+pub mod isometry;
 pub mod shell;

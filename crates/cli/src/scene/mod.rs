@@ -12,7 +12,7 @@
 
 mod check;
 mod geometry;
-mod isometry;
+pub mod isometry;
 pub mod shell;
 mod time;
 mod veo;

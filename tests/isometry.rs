@@ -1,0 +1,61 @@
+//! `dreb run` on a small isometric locking square (thesis Fig. 3.1).
+
+use dreb_tests::{dreb, repo_root};
+
+fn run(out: &std::path::Path, sets: &[&str]) -> serde_json::Value {
+    let scene = repo_root().join("tests/scenes/isometry_square.toml");
+    let mut args = vec![
+        "run",
+        scene.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--force",
+        "--record",
+        "none",
+    ];
+    for s in sets {
+        args.extend(["--set", s]);
+    }
+    dreb(&args).expect_code(0);
+    let text = std::fs::read_to_string(out.join("report.json")).expect("report.json");
+    serde_json::from_str(&text).expect("report.json is JSON")
+}
+
+#[test]
+fn locking_square_runs_and_holds_its_constraints() {
+    let dir = tempfile::tempdir().unwrap();
+    let report = run(dir.path(), &[]);
+    assert_eq!(report["status"], "completed", "{report}");
+    let solver = &report["result"]["solver"];
+    let analysis = &report["result"]["analysis"];
+    assert_eq!(solver["steps_done"], 100);
+    // Converged to the tolerance 0.01 in ≤ 3 iterations per step on average.
+    assert!(
+        solver["projection_iterations_mean"].as_f64().unwrap() <= 3.0,
+        "{solver}"
+    );
+    assert!(
+        analysis["max_principal_strain"].as_f64().unwrap() <= 1e-2,
+        "{analysis}"
+    );
+    // The free edge falls (0.1 s of gravity: about 5 cm for a free body).
+    assert!(
+        analysis["last_row_midpoint_sag"].as_f64().unwrap() > 0.02,
+        "{analysis}"
+    );
+    assert!(dir.path().join("final.obj").exists());
+}
+
+#[test]
+fn warp_weft_baseline_shears() {
+    let dir = tempfile::tempdir().unwrap();
+    let report = run(dir.path(), &["sheet.constraints=\"warp_weft\""]);
+    assert_eq!(report["status"], "completed", "{report}");
+    // Quad edges leave the diagonals free: after 0.1 s the MLS strain of the
+    // result (measured 0.024) exceeds the tolerance 0.01 the edges are held
+    // to, where the MLS run stays within it.
+    let strain = report["result"]["analysis"]["max_principal_strain"]
+        .as_f64()
+        .unwrap();
+    assert!(strain > 1.5e-2, "{strain}");
+}
