@@ -218,8 +218,12 @@ fn resolved_paths_are_absolute() {
         scene.to_str().unwrap(),
         "--out",
         out_dir.to_str().unwrap(),
+        "--set",
+        "time.duration=1e-3",
+        "--record",
+        "none",
     ])
-    .expect_code(1);
+    .expect_code(0);
     let resolved = std::fs::read_to_string(out_dir.join("scene.toml")).expect("scene.toml");
     let table: toml::Table = resolved.parse().expect("resolved scene is TOML");
     let path = table["mesh"]["path"].as_str().expect("mesh.path");
