@@ -7,10 +7,15 @@ use geom_common::linear_solver::SparseCholesky;
 use nalgebra::Vector3;
 
 use crate::bending::QuadraticBending;
-use crate::constraints::{ConstraintSet, CouplingConstraints};
+use geom_common::sdf::SignedDistance;
+
+use crate::constraints::{ConstraintSet, ContactConstraints, CouplingConstraints};
 use crate::error::{IsometryError, Result};
 use crate::projection::{ProjectionOptions, ProjectionStats, Projector};
 use crate::sparse::LowerCsc;
+
+/// Projections per step at most when samples keep entering obstacles.
+pub const CONTACT_ROUNDS: usize = 3;
 
 /// Parameters of a [`Simulation`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -51,6 +56,10 @@ pub struct Simulation {
     free: Vec<bool>,
     constraints: Box<dyn ConstraintSet>,
     coupling: Option<CouplingConstraints>,
+    obstacles: Vec<Box<dyn SignedDistance>>,
+    /// Length scale of the contact constraints (mean rest neighbour spacing
+    /// is a good choice).
+    contact_scale: f64,
     bending: Option<QuadraticBending>,
     /// Free sample → row of the implicit-Euler system.
     reduced: Vec<Option<usize>>,
@@ -145,6 +154,8 @@ impl Simulation {
             free,
             constraints,
             coupling: None,
+            obstacles: Vec::new(),
+            contact_scale: 1.0,
             bending,
             reduced,
             euler_matrix,
@@ -161,6 +172,23 @@ impl Simulation {
     pub fn set_coupling(&mut self, coupling: Option<CouplingConstraints>) {
         self.coupling = coupling;
         self.projector.reset_multipliers();
+    }
+
+    /// Obstacles (signed distances), kept out of by frictionless contact
+    /// constraints in the projection; `length_scale` divides the
+    /// penetration depth to make it a relative violation.
+    ///
+    /// # Errors
+    /// [`IsometryError::InvalidParameter`] for a non-positive length scale.
+    pub fn set_obstacles(
+        &mut self,
+        obstacles: Vec<Box<dyn SignedDistance>>,
+        length_scale: f64,
+    ) -> Result<()> {
+        crate::error::positive("contact length scale", length_scale)?;
+        self.obstacles = obstacles;
+        self.contact_scale = length_scale;
+        Ok(())
     }
 
     /// The coupling constraints, to move their targets.
@@ -298,24 +326,58 @@ impl Simulation {
         })
     }
 
-    /// Projects `x` onto the constraints (isometry and coupling).
+    /// Projects `x` onto the constraints: isometry, coupling, and contacts
+    /// with the obstacles. Samples inside an obstacle are activated and
+    /// projected onto its surface; samples that end up inside after the
+    /// projection are added and the projection repeated (at most
+    /// [`CONTACT_ROUNDS`] times).
     ///
     /// # Errors
     /// [`IsometryError::ProjectionDiverged`] when the projection fails.
     pub fn project(&mut self, x: &mut [Vector3<f64>]) -> Result<ProjectionStats> {
-        let mut sets: Vec<&dyn ConstraintSet> = vec![self.constraints.as_ref()];
-        if let Some(c) = &self.coupling {
-            sets.push(c);
+        let mut active = ContactConstraints::penetrating(&self.obstacles, x);
+        let mut total = ProjectionStats::default();
+        for round in 0..CONTACT_ROUNDS {
+            let contacts = ContactConstraints::new(&self.obstacles, &active, self.contact_scale);
+            let mut sets: Vec<&dyn ConstraintSet> = vec![self.constraints.as_ref()];
+            if let Some(c) = &self.coupling {
+                sets.push(c);
+            }
+            if !active.is_empty() {
+                sets.push(&contacts);
+            }
+            let stats = self.projector.project(
+                &sets,
+                x,
+                &self.masses,
+                &self.free,
+                self.options.dt,
+                &self.options.projection,
+                self.step,
+            )?;
+            if round == 0 {
+                total = stats;
+            } else {
+                total.iterations += stats.iterations;
+                total.fallback |= stats.fallback;
+                total.fallback_iterations += stats.fallback_iterations;
+                total.violation = stats.violation;
+                total.worst_group = stats.worst_group;
+                total.converged = stats.converged;
+            }
+            let before = active.len();
+            for (a, o) in ContactConstraints::penetrating(&self.obstacles, x) {
+                if !active.iter().any(|&(b, _)| b == a) {
+                    active.push((a, o));
+                }
+            }
+            active.sort_unstable();
+            if active.len() == before {
+                break;
+            }
         }
-        self.projector.project(
-            &sets,
-            x,
-            &self.masses,
-            &self.free,
-            self.options.dt,
-            &self.options.projection,
-            self.step,
-        )
+        total.contacts = active.len();
+        Ok(total)
     }
 
     /// The bending energy at the current positions (0 without bending).

@@ -95,6 +95,8 @@ pub struct ProjectionStats {
     pub fallback_iterations: usize,
     /// Whether the final violation is within the tolerance.
     pub converged: bool,
+    /// Active obstacle contacts (filled by [`crate::Simulation::project`]).
+    pub contacts: usize,
 }
 
 /// One group of the combined system: set, group in the set, and whether it

@@ -12,10 +12,12 @@
 //! entry `(r, 3a + k)` is `∂g_r / ∂y_{a,k}`. Local Hessians use the same
 //! `3n` ordering.
 
+mod contact;
 mod coupling;
 mod edges;
 mod mls;
 
+pub use contact::ContactConstraints;
 pub use coupling::CouplingConstraints;
 pub use edges::EdgeConstraints;
 pub use mls::IsometryConstraints;

@@ -136,3 +136,48 @@ fn dof_count_is_about_n_for_mls_and_the_boundary_for_edges() {
         "{edge_modes} vs boundary = {boundary}"
     );
 }
+
+#[test]
+fn sheet_falls_onto_a_sphere_and_stays_outside() {
+    // A free sheet dropped on a ball of radius 0.15 below its centre: after
+    // 0.25 s no sample is inside by more than the tolerance times the
+    // contact length scale, and the sample above the ball's top has landed
+    // (within 1 cm; it bounces a little, nothing is damped).
+    use geom_common::sdf::{Obstacle, SignedDistance};
+    let mesh = sheet(0.5, 8, 0.2, 3);
+    let (samples, c) = mls(&mesh, 2);
+    let bending = QuadraticBending::new(
+        bending_modulus(1e6, 1e-3, 0.3),
+        &CotanLaplacian::new(&mesh),
+        samples.areas(),
+    )
+    .unwrap();
+    let mut sim = Simulation::new(
+        samples.rest_positions().to_vec(),
+        samples.masses().to_vec(),
+        Box::new(c),
+        Some(bending),
+        &[],
+        StepOptions::default(),
+    )
+    .unwrap();
+    let ball = Obstacle::sphere(Vector3::new(0.25, 0.25, -0.17), 0.15).unwrap();
+    let scale = 0.5 / 8.0;
+    sim.set_obstacles(vec![Box::new(ball.clone())], scale)
+        .unwrap();
+    let mut contacts = 0;
+    for _ in 0..250 {
+        let stats = sim.step().unwrap();
+        contacts = contacts.max(stats.projection.contacts);
+    }
+    assert!(contacts > 0);
+    let deepest = sim
+        .positions()
+        .iter()
+        .map(|p| ball.distance(p))
+        .fold(f64::INFINITY, f64::min);
+    assert!(deepest > -1e-2 * scale, "deepest {deepest}");
+    let centre = sim.positions()[(8 + 1) * 4 + 4];
+    let gap = ball.distance(&centre);
+    assert!((-1e-2 * scale..1e-2).contains(&gap), "{centre}: {gap}");
+}
