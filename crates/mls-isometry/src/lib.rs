@@ -14,11 +14,13 @@
 //!   pattern; neighbourhoods, rest coordinates, masses.
 //! - [`constraints`]: the [`ConstraintSet`] trait; the MLS isometry
 //!   constraints ([`IsometryConstraints`]), per-edge and warp/weft baselines
-//!   ([`EdgeConstraints`]), coupling constraints ([`CouplingConstraints`]).
+//!   ([`EdgeConstraints`]), coupling constraints ([`CouplingConstraints`]),
+//!   frictionless obstacle contacts ([`constraints::ContactConstraints`]).
 //! - [`bending`]: the quadratic bending energy and the bending modulus.
 //! - [`projection`]: Fast Projections with geometric stiffness and the
 //!   augmented-Lagrangian fallback.
-//! - [`dynamics`]: [`Simulation`], the time stepper with pins.
+//! - [`dynamics`]: [`Simulation`], the time stepper with pins, couplings and
+//!   obstacles.
 //!
 //! ## References
 //! - \[Chen2022\] H. Chen, *Discrete Representation of Elastic Bodies for
