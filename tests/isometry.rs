@@ -59,3 +59,35 @@ fn warp_weft_baseline_shears() {
         .unwrap();
     assert!(strain > 1.5e-2, "{strain}");
 }
+
+#[test]
+fn sheet_dropped_on_a_ball_stays_outside() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = repo_root().join("tests/scenes/isometry_ball.toml");
+    dreb(&[
+        "run",
+        scene.to_str().unwrap(),
+        "--out",
+        dir.path().to_str().unwrap(),
+        "--force",
+        "--record",
+        "none",
+    ])
+    .expect_code(0);
+    let text = std::fs::read_to_string(dir.path().join("report.json")).unwrap();
+    let report: serde_json::Value = serde_json::from_str(&text).unwrap();
+    assert_eq!(report["status"], "completed", "{report}");
+    // Free fall for 0.15 s would drop the sheet by 0.11 m; the ball's top is
+    // 0.02 m below it, so the sheet's centre stops there (the rim falls on).
+    let mesh = std::fs::read_to_string(dir.path().join("final.obj")).unwrap();
+    let centre: Vec<f64> = mesh
+        .lines()
+        .filter(|l| l.starts_with("v "))
+        .nth(9 * 4 + 4)
+        .unwrap()
+        .split_whitespace()
+        .skip(1)
+        .map(|v| v.parse().unwrap())
+        .collect();
+    assert!(centre[2] > -0.025 && centre[2] < 0.0, "{centre:?}");
+}

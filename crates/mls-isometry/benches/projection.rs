@@ -43,10 +43,9 @@ fn locking_square(cells: usize, tolerance: f64) -> Simulation {
 
 fn bench(c: &mut Criterion) {
     let mut group = c.benchmark_group("locking_square_step");
-    group.sample_size(20);
-    for (cells, tolerance) in [(40, 1e-2), (40, 1e-3), (122, 1e-3)] {
+    group.sample_size(10);
+    for (cells, tolerance, warmup) in [(40, 1e-2, 50), (122, 1e-2, 5)] {
         let mut sim = locking_square(cells, tolerance);
-        let warmup = 50;
         let mut iterations = 0;
         for _ in 0..warmup {
             iterations += sim.step().unwrap().projection.iterations;

@@ -12,6 +12,7 @@ use std::path::Path;
 
 use anyhow::{Context, Result};
 use geom_common::laplacian::CotanLaplacian;
+use geom_common::sdf::{Obstacle, SignedDistance};
 use geom_common::{TriMesh, io};
 use mls_isometry::constraints::{ConstraintSet, max_violation};
 use mls_isometry::{
@@ -82,6 +83,24 @@ pub fn run(
         options,
     )?;
 
+    if !scene.sheet.obstacles.is_empty() {
+        let mut obstacles: Vec<Box<dyn SignedDistance>> = Vec::new();
+        for (i, spec) in scene.sheet.obstacles.iter().enumerate() {
+            let o = Obstacle::try_from(spec.clone())
+                .with_context(|| format!("sheet.obstacles[{i}]"))?;
+            obstacles.push(Box::new(o));
+        }
+        // Penetration is measured relative to the mean rest edge length.
+        let p = mesh.positions();
+        let edges = mesh.topology().edges();
+        let spacing = edges
+            .iter()
+            .map(|&[a, b]| (p[a] - p[b]).norm())
+            .sum::<f64>()
+            / edges.len() as f64;
+        sim.set_obstacles(obstacles, spacing)?;
+    }
+
     let flat =
         |x: &[Vector3<f64>]| -> Vec<f64> { x.iter().flat_map(|p| [p.x, p.y, p.z]).collect() };
     let recorder = recording.recorder();
@@ -111,6 +130,7 @@ pub fn run(
             ("violation", pr.violation),
             ("fallback", f64::from(u8::from(pr.fallback))),
             ("bending_energy", sim.bending_energy()),
+            ("contacts", pr.contacts as f64),
         ])?;
         let frame = done == steps || interrupted || recording.is_frame(done as u64);
         if frame {

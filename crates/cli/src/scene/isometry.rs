@@ -3,6 +3,7 @@
 use std::path::Path;
 
 use anyhow::Result;
+use geom_common::sdf::ObstacleSpec;
 use serde::{Deserialize, Serialize};
 
 use super::time::TimeStepping;
@@ -48,6 +49,10 @@ pub struct Sheet {
     /// Gravitational acceleration in m/s².
     #[serde(default = "default_gravity")]
     pub gravity: [f64; 3],
+    /// `[[sheet.obstacles]]`: analytic obstacles the samples stay out of,
+    /// e.g. `{ shape = "sphere", centre = [0.5, 0.5, -0.3], radius = 0.25 }`.
+    #[serde(default)]
+    pub obstacles: Vec<ObstacleSpec>,
 }
 
 impl Default for Sheet {
@@ -58,6 +63,7 @@ impl Default for Sheet {
             constraints: ConstraintKind::default(),
             pins: Vec::new(),
             gravity: default_gravity(),
+            obstacles: Vec::new(),
         }
     }
 }
@@ -172,6 +178,9 @@ impl IsometryScene {
     /// Makes file paths absolute.
     pub fn resolve_paths(&mut self, base: &Path) {
         self.mesh.resolve_paths(base);
+        for o in &mut self.sheet.obstacles {
+            o.resolve_paths(base);
+        }
     }
 
     /// Range-checks every value.
