@@ -59,6 +59,24 @@ pub trait ElementEnergy: Sync {
     /// triangles should be written; assembly reads the lower one.
     fn element_hessian_into(&self, e: usize, x_e: &[f64], hess: DMatrixViewMut<'_, f64>);
 
+    /// Energy, gradient and Hessian of element `e` in one call: returns
+    /// [`element_value`](Self::element_value) and writes what
+    /// [`element_gradient_into`](Self::element_gradient_into) and
+    /// [`element_hessian_into`](Self::element_hessian_into) write (`grad` and
+    /// `hess` zeroed by the caller). The default calls the three; energies
+    /// whose derivatives share intermediates override it.
+    fn element_value_gradient_hessian_into(
+        &self,
+        e: usize,
+        x_e: &[f64],
+        grad: &mut [f64],
+        hess: DMatrixViewMut<'_, f64>,
+    ) -> f64 {
+        self.element_gradient_into(e, x_e, grad);
+        self.element_hessian_into(e, x_e, hess);
+        self.element_value(e, x_e)
+    }
+
     /// Largest $t$ such that $x_e + s\,dx_e$ stays feasible for all
     /// $0 \le s < t$ (libshell's `find_max_step`); `+∞` when the element has
     /// no feasibility constraint, which is the default.
@@ -82,6 +100,15 @@ impl<E: ElementEnergy + ?Sized> ElementEnergy for &E {
     }
     fn element_hessian_into(&self, e: usize, x_e: &[f64], hess: DMatrixViewMut<'_, f64>) {
         (**self).element_hessian_into(e, x_e, hess)
+    }
+    fn element_value_gradient_hessian_into(
+        &self,
+        e: usize,
+        x_e: &[f64],
+        grad: &mut [f64],
+        hess: DMatrixViewMut<'_, f64>,
+    ) -> f64 {
+        (**self).element_value_gradient_hessian_into(e, x_e, grad, hess)
     }
     fn element_max_step(&self, e: usize, x_e: &[f64], dx_e: &[f64]) -> f64 {
         (**self).element_max_step(e, x_e, dx_e)
@@ -143,6 +170,22 @@ impl<A: ElementEnergy, B: ElementEnergy> ElementEnergy for EnergySum<A, B> {
             self.first.element_hessian_into(e, x_e, hess)
         } else {
             self.second.element_hessian_into(e - n, x_e, hess)
+        }
+    }
+    fn element_value_gradient_hessian_into(
+        &self,
+        e: usize,
+        x_e: &[f64],
+        grad: &mut [f64],
+        hess: DMatrixViewMut<'_, f64>,
+    ) -> f64 {
+        let n = self.first.num_elements();
+        if e < n {
+            self.first
+                .element_value_gradient_hessian_into(e, x_e, grad, hess)
+        } else {
+            self.second
+                .element_value_gradient_hessian_into(e - n, x_e, grad, hess)
         }
     }
     fn element_max_step(&self, e: usize, x_e: &[f64], dx_e: &[f64]) -> f64 {
@@ -482,6 +525,26 @@ impl HessianPattern {
         m
     }
 
+    /// Adds the lower triangles of the dense element Hessians of elements
+    /// `start..end` (consecutive in `h_buf`) into `values`, in element order.
+    fn scatter_hessians(&self, start: usize, end: usize, h_buf: &[f64], values: &mut [f64]) {
+        let mut h_off = 0;
+        for e in start..end {
+            let n = self.dof_offsets[e + 1] - self.dof_offsets[e];
+            let h_e = &h_buf[h_off..h_off + n * n];
+            h_off += n * n;
+            let mut slots = self.slots[self.slot_offsets[e]..self.slot_offsets[e + 1]].iter();
+            for b in 0..n {
+                for a in b..n {
+                    let s = *slots.next().expect("slot count matches");
+                    if s != NO_SLOT {
+                        values[s as usize] += h_e[a + b * n];
+                    }
+                }
+            }
+        }
+    }
+
     #[track_caller]
     fn check_energy<E: ElementEnergy + ?Sized>(&self, energy: &E, x: &[f64]) {
         assert_eq!(
@@ -554,11 +617,11 @@ impl Assembler {
         self.pattern.check_energy(energy, x);
         let offsets = &self.pattern.dof_offsets;
         let ne = offsets.len() - 1;
-        let f = |e: usize, x_e: &mut [f64], _: &mut [f64]| {
+        let f = |e: usize, [x_e]: [&mut [f64]; 1]| {
             gather(energy.element_dofs(e), x, x_e);
             energy.element_value(e, x_e)
         };
-        par_for(0, ne, offsets, &mut self.x_buf, None, &mut [], &f, sum)
+        par_for(0, ne, [Pieces::new(offsets, &mut self.x_buf)], &f, sum)
     }
 
     /// Full-length gradient at `x` into `grad` (removed DOFs included: their
@@ -574,7 +637,7 @@ impl Assembler {
         assert_eq!(grad.len(), x.len());
         let offsets = &self.pattern.dof_offsets;
         let ne = offsets.len() - 1;
-        let f = |e: usize, x_e: &mut [f64], g_e: &mut [f64]| {
+        let f = |e: usize, [x_e, g_e]: [&mut [f64]; 2]| {
             gather(energy.element_dofs(e), x, x_e);
             g_e.fill(0.0);
             energy.element_gradient_into(e, x_e, g_e);
@@ -583,10 +646,10 @@ impl Assembler {
         par_for(
             0,
             ne,
-            offsets,
-            &mut self.x_buf,
-            Some(offsets),
-            &mut self.g_buf,
+            [
+                Pieces::new(offsets, &mut self.x_buf),
+                Pieces::new(offsets, &mut self.g_buf),
+            ],
             &f,
             ignore,
         );
@@ -618,7 +681,7 @@ impl Assembler {
         for (start, end) in batches(&p.hess_offsets, cap) {
             let x_buf = &mut self.x_buf[p.dof_offsets[start]..p.dof_offsets[end]];
             let h_buf = &mut self.h_buf[..p.hess_offsets[end] - p.hess_offsets[start]];
-            let f = |e: usize, x_e: &mut [f64], h_e: &mut [f64]| {
+            let f = |e: usize, [x_e, h_e]: [&mut [f64]; 2]| {
                 gather(energy.element_dofs(e), x, x_e);
                 let n = x_e.len();
                 h_e.fill(0.0);
@@ -626,24 +689,69 @@ impl Assembler {
                 project(h_e, n, projection);
                 0.0
             };
-            let offsets = (&p.dof_offsets[..], Some(&p.hess_offsets[..]));
-            par_for(start, end, offsets.0, x_buf, offsets.1, h_buf, &f, ignore);
-            let mut h_off = 0;
-            for e in start..end {
-                let n = p.dof_offsets[e + 1] - p.dof_offsets[e];
-                let h_e = &self.h_buf[h_off..h_off + n * n];
-                h_off += n * n;
-                let mut slots = p.slots[p.slot_offsets[e]..p.slot_offsets[e + 1]].iter();
-                for b in 0..n {
-                    for a in b..n {
-                        let s = *slots.next().expect("slot count matches");
-                        if s != NO_SLOT {
-                            values[s as usize] += h_e[a + b * n];
-                        }
-                    }
-                }
+            let bufs = [
+                Pieces::new(&p.dof_offsets, x_buf),
+                Pieces::new(&p.hess_offsets, h_buf),
+            ];
+            par_for(start, end, bufs, &f, ignore);
+            p.scatter_hessians(start, end, &self.h_buf, values);
+        }
+    }
+
+    /// Energy, full-length gradient and reduced Hessian values at `x` in
+    /// one pass over the elements ([`ElementEnergy::element_value_gradient_hessian_into`]):
+    /// returns what [`value`](Self::value) returns and writes what
+    /// [`gradient_into`](Self::gradient_into) and
+    /// [`hessian_into`](Self::hessian_into) write, up to round-off (the
+    /// energy is summed per Hessian batch). Deterministic like them.
+    #[track_caller]
+    pub fn value_gradient_hessian_into<E: ElementEnergy + ?Sized>(
+        &mut self,
+        energy: &E,
+        x: &[f64],
+        projection: PsdProjection,
+        grad: &mut [f64],
+        values: &mut [f64],
+    ) -> f64 {
+        self.pattern.check_energy(energy, x);
+        let p = &self.pattern;
+        assert_eq!(grad.len(), x.len());
+        assert_eq!(values.len(), p.nnz());
+        values.fill(0.0);
+        let cap = self.h_buf.len();
+        let mut energy_sum = 0.0;
+        for (start, end) in batches(&p.hess_offsets, cap) {
+            let range = p.dof_offsets[start]..p.dof_offsets[end];
+            let x_buf = &mut self.x_buf[range.clone()];
+            let g_buf = &mut self.g_buf[range];
+            let h_buf = &mut self.h_buf[..p.hess_offsets[end] - p.hess_offsets[start]];
+            let f = |e: usize, [x_e, g_e, h_e]: [&mut [f64]; 3]| {
+                gather(energy.element_dofs(e), x, x_e);
+                let n = x_e.len();
+                g_e.fill(0.0);
+                h_e.fill(0.0);
+                let hess = DMatrixViewMut::from_slice(h_e, n, n);
+                let v = energy.element_value_gradient_hessian_into(e, x_e, g_e, hess);
+                project(h_e, n, projection);
+                v
+            };
+            let bufs = [
+                Pieces::new(&p.dof_offsets, x_buf),
+                Pieces::new(&p.dof_offsets, g_buf),
+                Pieces::new(&p.hess_offsets, h_buf),
+            ];
+            energy_sum += par_for(start, end, bufs, &f, sum);
+            p.scatter_hessians(start, end, &self.h_buf, values);
+        }
+        grad.fill(0.0);
+        let offsets = &p.dof_offsets;
+        for e in 0..offsets.len() - 1 {
+            let g_e = &self.g_buf[offsets[e]..offsets[e + 1]];
+            for (&d, &g) in energy.element_dofs(e).iter().zip(g_e) {
+                grad[d] += g;
             }
         }
+        energy_sum
     }
 
     /// Largest feasible step along `dx` from `x` (both full length): the
@@ -662,22 +770,17 @@ impl Assembler {
         if ne == 0 {
             return f64::INFINITY;
         }
-        let f = |e: usize, x_e: &mut [f64], dx_e: &mut [f64]| {
+        let f = |e: usize, [x_e, dx_e]: [&mut [f64]; 2]| {
             let dofs = energy.element_dofs(e);
             gather(dofs, x, x_e);
             gather(dofs, dx, dx_e);
             energy.element_max_step(e, x_e, dx_e)
         };
-        par_for(
-            0,
-            ne,
-            offsets,
-            &mut self.x_buf,
-            Some(offsets),
-            &mut self.g_buf,
-            &f,
-            f64::min,
-        )
+        let bufs = [
+            Pieces::new(offsets, &mut self.x_buf),
+            Pieces::new(offsets, &mut self.g_buf),
+        ];
+        par_for(0, ne, bufs, &f, f64::min)
     }
 }
 
@@ -686,17 +789,14 @@ impl Assembler {
 pub fn assemble_value<E: ElementEnergy + ?Sized>(energy: &E, x: &[f64]) -> f64 {
     let offsets = dof_offsets(energy);
     let mut x_buf = vec![0.0; *offsets.last().unwrap_or(&0)];
-    let f = |e: usize, x_e: &mut [f64], _: &mut [f64]| {
+    let f = |e: usize, [x_e]: [&mut [f64]; 1]| {
         gather(energy.element_dofs(e), x, x_e);
         energy.element_value(e, x_e)
     };
     par_for(
         0,
         offsets.len() - 1,
-        &offsets,
-        &mut x_buf,
-        None,
-        &mut [],
+        [Pieces::new(&offsets, &mut x_buf)],
         &f,
         sum,
     )
@@ -709,21 +809,16 @@ pub fn assemble_gradient<E: ElementEnergy + ?Sized>(energy: &E, x: &[f64]) -> Ve
     let total = *offsets.last().unwrap_or(&0);
     let (mut x_buf, mut g_buf) = (vec![0.0; total], vec![0.0; total]);
     let ne = offsets.len() - 1;
-    let f = |e: usize, x_e: &mut [f64], g_e: &mut [f64]| {
+    let f = |e: usize, [x_e, g_e]: [&mut [f64]; 2]| {
         gather(energy.element_dofs(e), x, x_e);
         energy.element_gradient_into(e, x_e, g_e);
         0.0
     };
-    par_for(
-        0,
-        ne,
-        &offsets,
-        &mut x_buf,
-        Some(&offsets),
-        &mut g_buf,
-        &f,
-        ignore,
-    );
+    let bufs = [
+        Pieces::new(&offsets, &mut x_buf),
+        Pieces::new(&offsets, &mut g_buf),
+    ];
+    par_for(0, ne, bufs, &f, ignore);
     let mut grad = vec![0.0; x.len()];
     for e in 0..ne {
         for (&d, &g) in energy
@@ -775,45 +870,73 @@ fn batches(hess_offsets: &[usize], cap: usize) -> impl Iterator<Item = (usize, u
     })
 }
 
-/// Calls `f(e, x_e, out_e)` for `e` in `start..end` in parallel, handing each
-/// element its disjoint pieces of `x_buf` and `out` (laid out by the prefix
-/// sums `x_off` and `out_off`, relative to `start`; no `out_off` means
-/// empty output pieces), and reduces the returned
-/// numbers with `combine`. The recursion splits at fixed midpoints into
-/// leaves of [`LEAF`] elements, so the reduction tree depends only on the
-/// range and the result is the same for any number of threads.
-#[allow(clippy::too_many_arguments)]
-fn par_for<F>(
+/// Per-element pieces of one buffer: element `e`'s piece has length
+/// `offsets[e + 1] - offsets[e]`, and the pieces of consecutive elements
+/// follow each other from the start of `buf`.
+struct Pieces<'a> {
+    offsets: &'a [usize],
+    buf: &'a mut [f64],
+}
+
+impl<'a> Pieces<'a> {
+    fn new(offsets: &'a [usize], buf: &'a mut [f64]) -> Self {
+        Self { offsets, buf }
+    }
+
+    /// The pieces of elements `start..mid` and those after.
+    fn split(self, start: usize, mid: usize) -> (Self, Self) {
+        let (a, b) = self
+            .buf
+            .split_at_mut(self.offsets[mid] - self.offsets[start]);
+        (Self::new(self.offsets, a), Self::new(self.offsets, b))
+    }
+
+    /// Removes and returns the first piece, element `e`'s.
+    fn take_front(&mut self, e: usize) -> &'a mut [f64] {
+        let (piece, rest) =
+            std::mem::take(&mut self.buf).split_at_mut(self.offsets[e + 1] - self.offsets[e]);
+        self.buf = rest;
+        piece
+    }
+}
+
+/// Calls `f(e, pieces_e)` for `e` in `start..end` in parallel, handing each
+/// element its disjoint piece of every buffer in `bufs` (whose first piece
+/// is element `start`'s), and reduces the returned numbers with `combine`.
+/// The recursion splits at fixed midpoints into leaves of [`LEAF`]
+/// elements, so the reduction tree depends only on the range and the result
+/// is the same for any number of threads.
+fn par_for<const K: usize, F>(
     start: usize,
     end: usize,
-    x_off: &[usize],
-    x_buf: &mut [f64],
-    out_off: Option<&[usize]>,
-    out: &mut [f64],
+    bufs: [Pieces<'_>; K],
     f: &F,
     combine: fn(f64, f64) -> f64,
 ) -> f64
 where
-    F: Fn(usize, &mut [f64], &mut [f64]) -> f64 + Sync,
+    F: Fn(usize, [&mut [f64]; K]) -> f64 + Sync,
 {
     if end - start <= LEAF {
-        let (mut xs, mut os) = (x_buf, out);
+        let mut bufs = bufs;
         let mut acc: Option<f64> = None;
         for e in start..end {
-            let (x_e, xr) = xs.split_at_mut(x_off[e + 1] - x_off[e]);
-            let (o_e, or) = os.split_at_mut(out_off.map_or(0, |o| o[e + 1] - o[e]));
-            let v = f(e, x_e, o_e);
+            let v = f(e, std::array::from_fn(|i| bufs[i].take_front(e)));
             acc = Some(acc.map_or(v, |a| combine(a, v)));
-            (xs, os) = (xr, or);
         }
         acc.unwrap_or(0.0)
     } else {
         let mid = start + (end - start) / 2;
-        let (xa, xb) = x_buf.split_at_mut(x_off[mid] - x_off[start]);
-        let (oa, ob) = out.split_at_mut(out_off.map_or(0, |o| o[mid] - o[start]));
+        let mut halves = bufs.map(|p| {
+            let (a, b) = p.split(start, mid);
+            (Some(a), Some(b))
+        });
+        let first: [Pieces<'_>; K] =
+            std::array::from_fn(|i| halves[i].0.take().expect("split once"));
+        let second: [Pieces<'_>; K] =
+            std::array::from_fn(|i| halves[i].1.take().expect("split once"));
         let (a, b) = rayon::join(
-            || par_for(start, mid, x_off, xa, out_off, oa, f, combine),
-            || par_for(mid, end, x_off, xb, out_off, ob, f, combine),
+            || par_for(start, mid, first, f, combine),
+            || par_for(mid, end, second, f, combine),
         );
         combine(a, b)
     }

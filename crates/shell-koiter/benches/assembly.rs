@@ -50,10 +50,13 @@ fn assembly(c: &mut Criterion) {
                 |b, _| {
                     b.iter(|| {
                         pool.install(|| {
-                            let e = assembler.value(&energy, &x);
-                            assembler.gradient_into(&energy, &x, &mut grad);
-                            assembler.hessian_into(&energy, &x, PsdProjection::None, &mut values);
-                            e
+                            assembler.value_gradient_hessian_into(
+                                &energy,
+                                &x,
+                                PsdProjection::None,
+                                &mut grad,
+                                &mut values,
+                            )
                         })
                     })
                 },
@@ -92,8 +95,13 @@ fn newton_iteration(c: &mut Criterion) {
     group.sample_size(10);
     group.bench_function("disk_4921_vertices", |b| {
         b.iter(|| {
-            assembler.gradient_into(&energy, &x, &mut grad);
-            assembler.hessian_into(&energy, &x, PsdProjection::None, &mut values);
+            assembler.value_gradient_hessian_into(
+                &energy,
+                &x,
+                PsdProjection::None,
+                &mut grad,
+                &mut values,
+            );
             // Mass-like regularisation so the factorisation always succeeds,
             // as the inertia term does in a time step.
             for &slot in assembler.pattern().diagonal_slots() {

@@ -23,16 +23,16 @@
 use geom_common::TriMesh;
 use geom_common::assembly::{ElementEnergy, HessianPattern, PsdProjection};
 use geom_common::newton::{EnergyObjective, Newton, NewtonOptions, NewtonReport};
-use nalgebra::{DMatrixViewMut, Matrix2, SMatrix, SVector, Vector3};
+use nalgebra::{DMatrixViewMut, Matrix2, Matrix3, SMatrix, SVector, Vector3};
 use rayon::prelude::*;
 
 use crate::error::{Result, ShellError};
 use crate::fundamental_forms::{
     FIRST_FORM_BASIS, SECOND_FORM_BASIS, first_fundamental_form, matrix, second_form_from_heights,
 };
+use crate::material::StVK;
 use crate::midedge::{
-    EdgeHeightDerivatives, MidEdgeNormals, edge_height_derivatives, edge_height_generic,
-    edge_height_gradient,
+    MidEdgeNormals, edge_height_derivatives, edge_height_generic, edge_height_gradient,
 };
 use crate::midedge_director::{
     DirectorEdge, DirectorVariant, altitude_generic, director_edge_height,
@@ -73,6 +73,9 @@ impl ShapeOperator {
 const FULL: usize = 21;
 /// Offset of the angles in the full-stencil layout.
 const ANGLES: usize = 18;
+/// Size of the largest compact layout of the averaged operator: six
+/// vertices.
+const AVERAGED: usize = 18;
 
 /// Which Hessian the bending term contributes.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Deserialize, serde::Serialize)]
@@ -330,50 +333,26 @@ impl KoiterShell {
         }
     }
 
-    /// The edge heights of face `f` with derivatives (`None` where a height
-    /// is identically zero: boundary edges of the averaged operator).
-    fn edge_terms(&self, f: usize, xf: &[f64; FULL], with_hessian: bool) -> [Option<EdgeTerm>; 3] {
+    /// The director edge heights of face `f` with derivatives in the
+    /// `[p, a, b, q, θₑ]` layout.
+    fn director_terms(
+        &self,
+        f: usize,
+        xf: &[f64; FULL],
+        variant: DirectorVariant,
+        with_hessian: bool,
+    ) -> [EdgeTerm; 3] {
         std::array::from_fn(|e| {
             let hinge = Self::hinge(xf, e);
-            match self.operator {
-                ShapeOperator::AveragedMidEdge(normals) => {
-                    self.opposite_slots[f][e]?;
-                    let v =
-                        |k: usize| Vector3::new(hinge[3 * k], hinge[3 * k + 1], hinge[3 * k + 2]);
-                    let (p, a, b, q) = (v(0), v(1), v(2), v(3));
-                    let d = if with_hessian {
-                        edge_height_derivatives(&p, &a, &b, &q, normals)
-                    } else {
-                        // Gradient assembly needs no second derivatives.
-                        let (value, gradient) = edge_height_gradient(&p, &a, &b, &q, normals);
-                        EdgeHeightDerivatives {
-                            value,
-                            gradient,
-                            hessian: SMatrix::zeros(),
-                        }
-                    };
-                    let mut gradient = SVector::<f64, 13>::zeros();
-                    gradient.fixed_rows_mut::<12>(0).copy_from(&d.gradient);
-                    let mut hessian = SMatrix::<f64, 13, 13>::zeros();
-                    hessian.fixed_view_mut::<12, 12>(0, 0).copy_from(&d.hessian);
-                    Some(EdgeTerm {
-                        value: d.value,
-                        gradient,
-                        hessian,
-                    })
-                }
-                _ => {
-                    let d = director_edge_height_derivatives(
-                        self.director_edge(f, e, &hinge, xf),
-                        self.operator.director().expect("director operator"),
-                        with_hessian,
-                    );
-                    Some(EdgeTerm {
-                        value: d.value,
-                        gradient: d.gradient,
-                        hessian: d.hessian,
-                    })
-                }
+            let d = director_edge_height_derivatives(
+                self.director_edge(f, e, &hinge, xf),
+                variant,
+                with_hessian,
+            );
+            EdgeTerm {
+                value: d.value,
+                gradient: d.gradient,
+                hessian: d.hessian,
             }
         })
     }
@@ -415,142 +394,247 @@ impl KoiterShell {
             .fold((0.0, 0.0), |(s, b), (ds, db)| (s + ds, b + db))
     }
 
-    /// Gradient and (optionally) Hessian of face `f` into 21-sized buffers in
-    /// the full-stencil layout (entries of absent DOFs stay zero).
-    fn element_derivatives(
+    /// Stretching energy of face `f` with vertices `v` (local slots 0–2),
+    /// adding its gradient to the first nine entries of `grad` and its
+    /// Hessian to the top-left 9×9 block of `hess`.
+    ///
+    /// The intermediates are φ = (a₁₁, a₁₂, a₂₂) = (e₁·e₁, e₁·e₂, e₂·e₂):
+    /// ∇E = Σₖ Wₖ∇φₖ and ∇²E = Σₖₗ Wₖₗ∇φₖ∇φₗᵀ + Σₖ Wₖ∇²φₖ with the
+    /// derivatives Wₖ, Wₖₗ of the scaled ‖ā⁻¹(a − ā)‖²_SV.
+    fn stretching<const N: usize>(
+        &self,
+        f: usize,
+        v: &[Vector3<f64>; 3],
+        grad: &mut SVector<f64, N>,
+        hess: Option<&mut SMatrix<f64, N, N>>,
+    ) -> f64 {
+        let t = self.terms(f);
+        let mat = self.rest.material(f);
+        let e1 = v[1] - v[0];
+        let e2 = v[2] - v[0];
+        let strain = first_fundamental_form(v) - self.rest.a_bar(f);
+        let stress = mat.norm_sq_gradient(t.a_bar_inv, &strain);
+        // ∇φ per vertex slot: φ₁ = e₁·e₁, φ₂ = e₁·e₂, φ₃ = e₂·e₂, as the
+        // columns of a 9×3 matrix.
+        let grad_phi = SMatrix::<f64, 9, 3>::from_columns(&[
+            stack(&[-2.0 * e1, 2.0 * e1, Vector3::zeros()]),
+            stack(&[-(e1 + e2), e2, e1]),
+            stack(&[-2.0 * e2, Vector3::zeros(), 2.0 * e2]),
+        ]);
+        let dw = Vector3::from_fn(|k, _| {
+            t.stretch_scale * stress.component_mul(&matrix(&FIRST_FORM_BASIS[k])).sum()
+        });
+        let mut g = grad.fixed_rows_mut::<9>(0);
+        g += grad_phi * dw;
+        if let Some(h) = hess {
+            let w = second_derivatives(mat, t.a_bar_inv, &FIRST_FORM_BASIS) * t.stretch_scale;
+            let mut block = h.fixed_view_mut::<9, 9>(0, 0);
+            block += grad_phi * w * grad_phi.transpose();
+            // The constant ∇²φ: φ₁ → 2E₁ᵀE₁ ⊗ I, φ₂ → (E₁ᵀE₂ + E₂ᵀE₁) ⊗ I,
+            // φ₃ → 2E₂ᵀE₂ ⊗ I, E₁ = (−1, 1, 0), E₂ = (−1, 0, 1).
+            const E1: [f64; 3] = [-1.0, 1.0, 0.0];
+            const E2: [f64; 3] = [-1.0, 0.0, 1.0];
+            for s in 0..3 {
+                for r in 0..3 {
+                    let c = dw[0] * 2.0 * E1[s] * E1[r]
+                        + dw[1] * (E1[s] * E2[r] + E2[s] * E1[r])
+                        + dw[2] * 2.0 * E2[s] * E2[r];
+                    for d in 0..3 {
+                        block[(3 * s + d, 3 * r + d)] += c;
+                    }
+                }
+            }
+        }
+        t.stretch_scale * mat.norm_sq(t.a_bar_inv, &strain)
+    }
+
+    /// The bending Hessian's outer-product weights K, with
+    /// ∇²E_bend ≈ Σ_{e,g} K_{eg} ∇cₑ∇c_gᵀ (+ Σₑ Wₑ∇²cₑ for the exact Hessian),
+    /// given the bending moment's N = ā⁻¹(b − b̄): K = (h³√det ā/24)·∂²‖N‖²_SV/∂c²
+    /// for the exact Hessian, (h³√det ā/12)(∇r₁∇r₁ᵀ + ∇r₂∇r₂ᵀ) in terms of
+    /// c for Gauss–Newton ([`BendingHessian::GaussNewton`]).
+    fn bending_weights(&self, f: usize, n: &Matrix2<f64>) -> Matrix3<f64> {
+        let t = self.terms(f);
+        let mat = self.rest.material(f);
+        match self.bending_hessian {
+            BendingHessian::Exact => {
+                second_derivatives(mat, t.a_bar_inv, &SECOND_FORM_BASIS) * t.bend_scale
+            }
+            BendingHessian::GaussNewton => {
+                // ∂r₁/∂cₑ = √(α/2) tr(ā⁻¹Bₑ), ∂r₂/∂cₑ = β tr(N ā⁻¹Bₑ)/r₂.
+                let r2 = (mat.beta * (n * n).trace()).max(0.0).sqrt();
+                let mut d1 = Vector3::zeros();
+                let mut d2 = Vector3::zeros();
+                for e in 0..3 {
+                    let basis = t.a_bar_inv * matrix(&SECOND_FORM_BASIS[e]);
+                    d1[e] = (0.5 * mat.alpha).sqrt() * basis.trace();
+                    if r2 > 0.0 {
+                        d2[e] = mat.beta * (n * basis).trace() / r2;
+                    }
+                }
+                (d1 * d1.transpose() + d2 * d2.transpose()) * (2.0 * t.bend_scale)
+            }
+        }
+    }
+
+    /// Energy of face `f` with the averaged operator (`normals`) at compact
+    /// local DOFs `x_e`, adding its gradient to `grad` and, if asked, its
+    /// Hessian to `hess` (compact layout, top-left n×n).
+    ///
+    /// Bending goes through the edge heights cₑ (thesis §2.3, b linear in
+    /// c): ∇E = Σₑ Wₑ∇cₑ and ∇²E = G K Gᵀ + Σₑ Wₑ∇²cₑ, where the columns of
+    /// G are the ∇cₑ and K = [`Self::bending_weights`]; the ∇²cₑ term is
+    /// left out with Gauss–Newton.
+    fn averaged_element(
         &self,
         f: usize,
         x_e: &[f64],
+        normals: MidEdgeNormals,
+        grad: &mut SVector<f64, AVERAGED>,
+        mut hess: Option<&mut SMatrix<f64, AVERAGED, AVERAGED>>,
+    ) -> f64 {
+        let t = self.terms(f);
+        let mat = self.rest.material(f);
+        let v = vertex(x_e, 0..3);
+        let stretch = self.stretching(f, &v, grad, hess.as_deref_mut());
+
+        let second = hess.is_some() && self.bending_hessian == BendingHessian::Exact;
+        let mut heights = [0.0; 3];
+        let mut g = SMatrix::<f64, AVERAGED, 3>::zeros();
+        let mut hinge_hessians: [Option<(SMatrix<f64, 12, 12>, [usize; 4])>; 3] = [None; 3];
+        for e in 0..3 {
+            let Some(q) = self.opposite_slots[f][e] else {
+                continue;
+            };
+            let slots = [e, (e + 1) % 3, (e + 2) % 3, usize::from(q)];
+            let [p, a, b, q] = slots.map(|s| local_vertex(x_e, s));
+            let (value, gradient) = if second {
+                let d = edge_height_derivatives(&p, &a, &b, &q, normals);
+                hinge_hessians[e] = Some((d.hessian, slots));
+                (d.value, d.gradient)
+            } else {
+                edge_height_gradient(&p, &a, &b, &q, normals)
+            };
+            heights[e] = value;
+            for (k, &s) in slots.iter().enumerate() {
+                g.fixed_view_mut::<3, 1>(3 * s, e)
+                    .copy_from(&gradient.fixed_rows::<3>(3 * k));
+            }
+        }
+        let db = second_form_from_heights(&heights) - t.b_bar;
+        let moment = mat.norm_sq_gradient(t.a_bar_inv, &db);
+        let dw = Vector3::from_fn(|e, _| {
+            t.bend_scale * moment.component_mul(&matrix(&SECOND_FORM_BASIS[e])).sum()
+        });
+        *grad += g * dw;
+        if let Some(h) = hess {
+            *h += g * self.bending_weights(f, &(t.a_bar_inv * db)) * g.transpose();
+            for (e, hinge) in hinge_hessians.iter().enumerate() {
+                let Some((hinge_hessian, slots)) = hinge else {
+                    continue;
+                };
+                for (k, &s) in slots.iter().enumerate() {
+                    for (l, &r) in slots.iter().enumerate() {
+                        let mut block = h.fixed_view_mut::<3, 3>(3 * s, 3 * r);
+                        block += hinge_hessian.fixed_view::<3, 3>(3 * k, 3 * l) * dw[e];
+                    }
+                }
+            }
+        }
+        stretch + t.bend_scale * mat.norm_sq(t.a_bar_inv, &db)
+    }
+
+    /// Energy of face `f` with a director operator at compact local DOFs
+    /// `x_e`, adding its gradient to `grad` and, if asked, its Hessian to
+    /// `hess`, both in the full-stencil layout (entries of absent DOFs stay
+    /// zero). Same structure as [`Self::averaged_element`], with the edge
+    /// heights functions of `[p, a, b, q, θₑ]`.
+    fn director_element(
+        &self,
+        f: usize,
+        x_e: &[f64],
+        variant: DirectorVariant,
         grad: &mut SVector<f64, FULL>,
-        hess: Option<&mut SMatrix<f64, FULL, FULL>>,
-    ) {
+        mut hess: Option<&mut SMatrix<f64, FULL, FULL>>,
+    ) -> f64 {
         let t = self.terms(f);
         let mat = self.rest.material(f);
         let xf = self.expand(f, x_e);
         let v = vertex(&xf, 0..3);
-        let a_bar = self.rest.a_bar(f);
-        let mut hess = hess;
+        let stretch = self.stretching(f, &v, grad, hess.as_deref_mut());
 
-        // Stretching: intermediates φ = (a₁₁, a₁₂, a₂₂) of the face vertices.
-        let e1 = v[1] - v[0];
-        let e2 = v[2] - v[0];
-        let a = first_fundamental_form(&v);
-        let stress = mat.norm_sq_gradient(t.a_bar_inv, &(a - a_bar));
-        // ∇φ per vertex slot: φ₁ = e₁·e₁, φ₂ = e₁·e₂, φ₃ = e₂·e₂.
-        let grad_phi: [[Vector3<f64>; 3]; 3] = [
-            [-2.0 * e1, 2.0 * e1, Vector3::zeros()],
-            [-(e1 + e2), e2, e1],
-            [-2.0 * e2, Vector3::zeros(), 2.0 * e2],
-        ];
-        let dw: [f64; 3] =
-            std::array::from_fn(|k| stress.component_mul(&matrix(&FIRST_FORM_BASIS[k])).sum());
-        for (grad_k, dw_k) in grad_phi.iter().zip(dw) {
-            for (s, g_ks) in grad_k.iter().enumerate() {
-                let mut g = grad.fixed_rows_mut::<3>(3 * s);
-                g += g_ks * (t.stretch_scale * dw_k);
-            }
-        }
-        if let Some(h) = hess.as_deref_mut() {
-            // Σ_kl W_kl ∇φ_k ∇φ_lᵀ + Σ_k W_k ∇²φ_k, with the constant
-            // ∇²φ: φ₁ → 2E₁ᵀE₁ ⊗ I, φ₂ → (E₁ᵀE₂ + E₂ᵀE₁) ⊗ I, φ₃ → 2E₂ᵀE₂ ⊗ I,
-            // E₁ = (−1, 1, 0), E₂ = (−1, 0, 1).
-            const E1: [f64; 3] = [-1.0, 1.0, 0.0];
-            const E2: [f64; 3] = [-1.0, 0.0, 1.0];
-            for k in 0..3 {
-                for l in 0..3 {
-                    let w = t.stretch_scale
-                        * mat.norm_sq_second(
-                            t.a_bar_inv,
-                            &matrix(&FIRST_FORM_BASIS[k]),
-                            &matrix(&FIRST_FORM_BASIS[l]),
-                        );
-                    for s in 0..3 {
-                        for r in 0..3 {
-                            let mut block = h.fixed_view_mut::<3, 3>(3 * s, 3 * r);
-                            block += grad_phi[k][s] * grad_phi[l][r].transpose() * w;
-                        }
-                    }
-                }
-            }
-            for s in 0..3 {
-                for r in 0..3 {
-                    let c = t.stretch_scale
-                        * (dw[0] * 2.0 * E1[s] * E1[r]
-                            + dw[1] * (E1[s] * E2[r] + E2[s] * E1[r])
-                            + dw[2] * 2.0 * E2[s] * E2[r]);
-                    for d in 0..3 {
-                        h[(3 * s + d, 3 * r + d)] += c;
-                    }
-                }
-            }
-        }
-
-        // Bending: intermediates are the edge heights cₑ, each a function of
-        // its `[p, a, b, q, θₑ]`.
-        // Gauss–Newton needs only first derivatives of the edge heights.
         let second = hess.is_some() && self.bending_hessian == BendingHessian::Exact;
-        let terms = self.edge_terms(f, &xf, second);
-        let heights: [f64; 3] = std::array::from_fn(|e| terms[e].as_ref().map_or(0.0, |d| d.value));
-        let b = second_form_from_heights(&heights);
-        let moment = mat.norm_sq_gradient(t.a_bar_inv, &(b - t.b_bar));
-        let dwb: [f64; 3] =
-            std::array::from_fn(|e| moment.component_mul(&matrix(&SECOND_FORM_BASIS[e])).sum());
-        for (e, term) in terms.iter().enumerate() {
-            let Some(d) = term else { continue };
+        let terms = self.director_terms(f, &xf, variant, second);
+        let mut g = SMatrix::<f64, FULL, 3>::zeros();
+        for (e, d) in terms.iter().enumerate() {
             for k in 0..13 {
-                grad[full_index(e, k)] += d.gradient[k] * (t.bend_scale * dwb[e]);
+                g[(full_index(e, k), e)] = d.gradient[k];
             }
         }
-        if let (Some(h), BendingHessian::GaussNewton) = (hess.as_deref_mut(), self.bending_hessian)
-        {
-            // ∇rᵢ = Σₑ (∂rᵢ/∂cₑ) ∇cₑ with ∂r₁/∂cₑ = √(α/2) tr(ā⁻¹Bₑ) and
-            // ∂r₂/∂cₑ = β tr(N ā⁻¹Bₑ)/r₂, N = ā⁻¹(b − b̄).
-            let n = t.a_bar_inv * (b - t.b_bar);
-            let r2 = (mat.beta * (n * n).trace()).max(0.0).sqrt();
-            let mut g1 = SVector::<f64, FULL>::zeros();
-            let mut g2 = SVector::<f64, FULL>::zeros();
-            for (e, term) in terms.iter().enumerate() {
-                let Some(d) = term else { continue };
-                let basis = t.a_bar_inv * matrix(&SECOND_FORM_BASIS[e]);
-                let d1 = (0.5 * mat.alpha).sqrt() * basis.trace();
-                let d2 = if r2 > 0.0 {
-                    mat.beta * (n * basis).trace() / r2
-                } else {
-                    0.0
-                };
-                for k in 0..13 {
-                    g1[full_index(e, k)] += d1 * d.gradient[k];
-                    g2[full_index(e, k)] += d2 * d.gradient[k];
+        let db = second_form_from_heights(&terms.each_ref().map(|d| d.value)) - t.b_bar;
+        let moment = mat.norm_sq_gradient(t.a_bar_inv, &db);
+        let dw = Vector3::from_fn(|e, _| {
+            t.bend_scale * moment.component_mul(&matrix(&SECOND_FORM_BASIS[e])).sum()
+        });
+        *grad += g * dw;
+        if let Some(h) = hess {
+            *h += g * self.bending_weights(f, &(t.a_bar_inv * db)) * g.transpose();
+            if second {
+                for (e, d) in terms.iter().enumerate() {
+                    for k in 0..13 {
+                        for l in 0..13 {
+                            h[(full_index(e, k), full_index(e, l))] += dw[e] * d.hessian[(k, l)];
+                        }
+                    }
                 }
             }
-            *h += (g1 * g1.transpose() + g2 * g2.transpose()) * (2.0 * t.bend_scale);
-        } else if let Some(h) = hess {
-            for (e, term_e) in terms.iter().enumerate() {
-                let Some(de) = term_e else { continue };
-                for (g, term_g) in terms.iter().enumerate() {
-                    let Some(dg) = term_g else { continue };
-                    let w = t.bend_scale
-                        * mat.norm_sq_second(
-                            t.a_bar_inv,
-                            &matrix(&SECOND_FORM_BASIS[e]),
-                            &matrix(&SECOND_FORM_BASIS[g]),
-                        );
-                    for k in 0..13 {
-                        let wk = w * de.gradient[k];
-                        if wk == 0.0 {
-                            continue;
-                        }
-                        for l in 0..13 {
-                            h[(full_index(e, k), full_index(g, l))] += wk * dg.gradient[l];
+        }
+        stretch + t.bend_scale * mat.norm_sq(t.a_bar_inv, &db)
+    }
+
+    /// Energy of face `f` at local DOFs `x_e`, adding its gradient to `grad`
+    /// and, if `hess` is given, its Hessian to `hess` (compact layout).
+    pub fn add_element_derivatives(
+        &self,
+        f: usize,
+        x_e: &[f64],
+        grad: &mut [f64],
+        mut hess: Option<&mut DMatrixViewMut<'_, f64>>,
+    ) -> f64 {
+        let n = x_e.len();
+        match self.operator {
+            ShapeOperator::AveragedMidEdge(normals) => {
+                let mut g = SVector::<f64, AVERAGED>::zeros();
+                let mut h = hess
+                    .as_ref()
+                    .map(|_| SMatrix::<f64, AVERAGED, AVERAGED>::zeros());
+                let value = self.averaged_element(f, x_e, normals, &mut g, h.as_mut());
+                for (gi, local) in grad.iter_mut().zip(&g) {
+                    *gi += local;
+                }
+                if let (Some(out), Some(h)) = (hess, h) {
+                    *out += h.view((0, 0), (n, n));
+                }
+                value
+            }
+            _ => {
+                let variant = self.operator.director().expect("director operator");
+                let mut g = SVector::<f64, FULL>::zeros();
+                let mut h = hess.as_ref().map(|_| SMatrix::<f64, FULL, FULL>::zeros());
+                let value = self.director_element(f, x_e, variant, &mut g, h.as_mut());
+                let map: [Option<usize>; FULL] = std::array::from_fn(|i| self.compact_index(f, i));
+                for (i, ci) in map.iter().enumerate() {
+                    let Some(ci) = *ci else { continue };
+                    grad[ci] += g[i];
+                    if let (Some(out), Some(h)) = (hess.as_deref_mut(), h.as_ref()) {
+                        for (j, cj) in map.iter().enumerate() {
+                            if let Some(cj) = *cj {
+                                out[(ci, cj)] += h[(i, j)];
+                            }
                         }
                     }
                 }
-                let w = t.bend_scale * dwb[e];
-                for k in 0..13 {
-                    for l in 0..13 {
-                        h[(full_index(e, k), full_index(e, l))] += w * de.hessian[(k, l)];
-                    }
-                }
+                value
             }
         }
     }
@@ -558,29 +642,14 @@ impl KoiterShell {
     /// Adds the gradient of face `f` at local DOFs `x_e` to `grad` (compact
     /// layout).
     pub fn add_element_gradient(&self, f: usize, x_e: &[f64], grad: &mut [f64]) {
-        let mut full = SVector::<f64, FULL>::zeros();
-        self.element_derivatives(f, x_e, &mut full, None);
-        for (i, g) in full.iter().enumerate() {
-            if let Some(c) = self.compact_index(f, i) {
-                grad[c] += g;
-            }
-        }
+        self.add_element_derivatives(f, x_e, grad, None);
     }
 
     /// Adds the Hessian of face `f` at local DOFs `x_e` to `hess` (compact
     /// layout).
     pub fn add_element_hessian(&self, f: usize, x_e: &[f64], hess: &mut DMatrixViewMut<'_, f64>) {
-        let mut grad = SVector::<f64, FULL>::zeros();
-        let mut full = SMatrix::<f64, FULL, FULL>::zeros();
-        self.element_derivatives(f, x_e, &mut grad, Some(&mut full));
-        let map: [Option<usize>; FULL] = std::array::from_fn(|i| self.compact_index(f, i));
-        for (i, ci) in map.iter().enumerate() {
-            let Some(ci) = *ci else { continue };
-            for (j, cj) in map.iter().enumerate() {
-                let Some(cj) = *cj else { continue };
-                hess[(ci, cj)] += full[(i, j)];
-            }
-        }
+        let mut grad = [0.0; FULL];
+        self.add_element_derivatives(f, x_e, &mut grad[..x_e.len()], Some(hess));
     }
 
     /// Minimises the bending energy over the edge angles with the positions
@@ -727,6 +796,17 @@ fn local_vertex(x_e: &[f64], slot: usize) -> Vector3<f64> {
     Vector3::new(x_e[3 * slot], x_e[3 * slot + 1], x_e[3 * slot + 2])
 }
 
+/// Three vertex blocks stacked into one 9-vector.
+fn stack(blocks: &[Vector3<f64>; 3]) -> SVector<f64, 9> {
+    SVector::<f64, 9>::from_fn(|i, _| blocks[i / 3][i % 3])
+}
+
+/// The matrix of second derivatives ∂²‖ā⁻¹D‖²_SV along the symmetric
+/// directions `basis`ₖ, `basis`ₗ (constant in D).
+fn second_derivatives(mat: &StVK, a_bar_inv: &Matrix2<f64>, basis: &[[f64; 4]; 3]) -> Matrix3<f64> {
+    Matrix3::from_fn(|k, l| mat.norm_sq_second(a_bar_inv, &matrix(&basis[k]), &matrix(&basis[l])))
+}
+
 fn vertex(x_e: &[f64], slots: std::ops::Range<usize>) -> [Vector3<f64>; 3] {
     let start = slots.start;
     std::array::from_fn(|k| local_vertex(x_e, start + k))
@@ -754,5 +834,17 @@ impl ElementEnergy for KoiterShell {
     fn element_hessian_into(&self, e: usize, x_e: &[f64], mut hess: DMatrixViewMut<'_, f64>) {
         hess.fill(0.0);
         self.add_element_hessian(e, x_e, &mut hess);
+    }
+
+    fn element_value_gradient_hessian_into(
+        &self,
+        e: usize,
+        x_e: &[f64],
+        grad: &mut [f64],
+        mut hess: DMatrixViewMut<'_, f64>,
+    ) -> f64 {
+        grad.fill(0.0);
+        hess.fill(0.0);
+        self.add_element_derivatives(e, x_e, grad, Some(&mut hess))
     }
 }

@@ -173,26 +173,6 @@ fn skew(u: &Vector3<f64>) -> Matrix3<f64> {
     Matrix3::new(0.0, -u.z, u.y, u.z, 0.0, -u.x, -u.y, u.x, 0.0)
 }
 
-/// Adds the Hessian of the bilinear form duᵀ K dw to `h`, where
-/// u = Σ α_s x_s and w = Σ β_t x_t are combinations of the four vertices.
-fn add_bilinear(h: &mut SMatrix<f64, 12, 12>, alpha: [f64; 4], beta: [f64; 4], k: &Matrix3<f64>) {
-    for (s, &al) in alpha.iter().enumerate() {
-        if al == 0.0 {
-            continue;
-        }
-        for (t, &be) in beta.iter().enumerate() {
-            if be == 0.0 {
-                continue;
-            }
-            let block = k * (al * be);
-            let mut hst = h.fixed_view_mut::<3, 3>(3 * s, 3 * t);
-            hst += block;
-            let mut hts = h.fixed_view_mut::<3, 3>(3 * t, 3 * s);
-            hts += block.transpose();
-        }
-    }
-}
-
 /// Slot coefficients (p, a, b, q) of the difference vectors u₁ = a − b,
 /// u₂ = q − b, u₃ = p − a, w₁ = a − p, w₂ = b − p.
 const U1: [f64; 4] = [0.0, 1.0, -1.0, 0.0];
@@ -201,49 +181,92 @@ const U3: [f64; 4] = [1.0, -1.0, 0.0, 0.0];
 const W1: [f64; 4] = [-1.0, 1.0, 0.0, 0.0];
 const W2: [f64; 4] = [-1.0, 0.0, 1.0, 0.0];
 
-/// First-order pieces of cₑ = T/L shared by the gradient and the Hessian.
-struct FirstOrder {
-    triple: f64,
-    grad_t: SVector<f64, 12>,
-    len: f64,
-    normal: Vector3<f64>,
-    js: SMatrix<f64, 3, 12>,
-    grad_l: SVector<f64, 12>,
+/// αₛβₜ − αₜβₛ: the coefficient of K in block (s, t) of the Hessian of the
+/// bilinear form (Σ αₛ dxₛ)ᵀ K (Σ βₜ dxₜ) for a skew-symmetric K.
+fn antisym(alpha: &[f64; 4], beta: &[f64; 4], s: usize, t: usize) -> f64 {
+    alpha[s] * beta[t] - alpha[t] * beta[s]
 }
 
-fn first_order(
-    p: &Vector3<f64>,
-    a: &Vector3<f64>,
-    b: &Vector3<f64>,
-    q: &Vector3<f64>,
-) -> FirstOrder {
-    let (u1, u2, u3) = (a - b, q - b, p - a);
-    let (w1, w2) = (a - p, b - p);
-    let triple = u3.dot(&u1.cross(&u2));
-    let (g1, g2, g3) = (u2.cross(&u3), u3.cross(&u1), u1.cross(&u2));
-    let mut grad_t = SVector::<f64, 12>::zeros();
-    for s in 0..4 {
-        let g = g1 * U1[s] + g2 * U2[s] + g3 * U3[s];
-        grad_t.fixed_rows_mut::<3>(3 * s).copy_from(&g);
+/// The area-weighted edge height cₑ = T/L with its first-order pieces, per
+/// vertex slot of `[p, a, b, q]`.
+///
+/// With u₁ = a − b, u₂ = q − b, u₃ = p − a (T = u₃·(u₁ × u₂)) and
+/// s = n_f + n_g = (a − p) × (b − p) + u₁ × u₂, L = |s|, n̂ = s/L: the
+/// Jacobian of s is J_s = [[rₚ]×, [rₐ]×, [r_b]×, [r_q]×] with
+/// r = (b − a, p − q, q − p, a − b), so ∇L = J_sᵀn̂ has blocks n̂ × rₛ.
+struct AreaWeighted {
+    value: f64,
+    inv_len: f64,
+    normal: Vector3<f64>,
+    u: [Vector3<f64>; 3],
+    r: [Vector3<f64>; 4],
+    /// mₛ = (∇L)ₛ / L.
+    m: [Vector3<f64>; 4],
+    /// (∇c)ₛ = (∇T)ₛ/L − c mₛ.
+    grad: [Vector3<f64>; 4],
+}
+
+impl AreaWeighted {
+    fn new(p: &Vector3<f64>, a: &Vector3<f64>, b: &Vector3<f64>, q: &Vector3<f64>) -> Self {
+        let u = [a - b, q - b, p - a];
+        let n_g = u[0].cross(&u[1]);
+        let triple = u[2].dot(&n_g);
+        let s = (a - p).cross(&(b - p)) + n_g;
+        let inv_len = 1.0 / s.norm();
+        let normal = s * inv_len;
+        let value = triple * inv_len;
+        // ∂T/∂u₁ = u₂ × u₃, ∂T/∂u₂ = u₃ × u₁, ∂T/∂u₃ = u₁ × u₂.
+        let dt = [u[1].cross(&u[2]), u[2].cross(&u[0]), n_g];
+        let r = [b - a, p - q, q - p, a - b];
+        let m = r.map(|r| normal.cross(&r) * inv_len);
+        let grad = std::array::from_fn(|k| {
+            (dt[0] * U1[k] + dt[1] * U2[k] + dt[2] * U3[k]) * inv_len - m[k] * value
+        });
+        Self {
+            value,
+            inv_len,
+            normal,
+            u,
+            r,
+            m,
+            grad,
+        }
     }
-    // s = n_f + n_g and its Jacobian: d(u × w) = −[w]× du + [u]× dw.
-    let s_vec = w1.cross(&w2) + u1.cross(&u2);
-    let len = s_vec.norm();
-    let normal = s_vec / len;
-    let mut js = SMatrix::<f64, 3, 12>::zeros();
-    let (sw1, sw2, su1, su2) = (skew(&w1), skew(&w2), skew(&u1), skew(&u2));
-    for slot in 0..4 {
-        let block = -sw2 * W1[slot] + sw1 * W2[slot] - su2 * U1[slot] + su1 * U2[slot];
-        js.fixed_view_mut::<3, 3>(0, 3 * slot).copy_from(&block);
+
+    fn gradient(&self) -> SVector<f64, 12> {
+        let mut g = SVector::<f64, 12>::zeros();
+        for (k, gk) in self.grad.iter().enumerate() {
+            g.fixed_rows_mut::<3>(3 * k).copy_from(gk);
+        }
+        g
     }
-    let grad_l = js.transpose() * normal;
-    FirstOrder {
-        triple,
-        grad_t,
-        len,
-        normal,
-        js,
-        grad_l,
+
+    /// The Hessian of c = T/L, regrouped as
+    ///
+    /// ∇²c = (1/L)(∇²T − c ∇²(n̂·s)|_{n̂ fixed}) − (c/L²) J_sᵀJ_s + c m mᵀ − (∇c mᵀ + m ∇cᵀ)
+    ///
+    /// using ∇²L = J_sᵀ(I − n̂n̂ᵀ)J_s/L + ∇²(n̂·s)|_{n̂ fixed}. The first term
+    /// is bilinear in the difference vectors, so its (s, t) block is
+    /// [ωₛₜ]×/L; the second has blocks (J_sᵀJ_s)ₛₜ = (rₛ·rₜ)I − rₜrₛᵀ.
+    fn hessian(&self) -> SMatrix<f64, 12, 12> {
+        let (c, k) = (self.value, self.inv_len);
+        let [u1, u2, u3] = &self.u;
+        let cn = self.normal * c;
+        let mut h = SMatrix::<f64, 12, 12>::zeros();
+        for s in 0..4 {
+            for t in 0..4 {
+                let omega = (cn - u3) * antisym(&U1, &U2, s, t) + u2 * antisym(&U1, &U3, s, t)
+                    - u1 * antisym(&U2, &U3, s, t)
+                    + cn * antisym(&W1, &W2, s, t);
+                let (rs, rt) = (&self.r[s], &self.r[t]);
+                let jtj = Matrix3::from_diagonal_element(rs.dot(rt)) - rt * rs.transpose();
+                let block = skew(&omega) * k - jtj * (c * k * k)
+                    + (self.m[s] * c - self.grad[s]) * self.m[t].transpose()
+                    - self.m[s] * self.grad[t].transpose();
+                h.fixed_view_mut::<3, 3>(3 * s, 3 * t).copy_from(&block);
+            }
+        }
+        h
     }
 }
 
@@ -254,51 +277,23 @@ fn area_weighted_gradient(
     b: &Vector3<f64>,
     q: &Vector3<f64>,
 ) -> (f64, SVector<f64, 12>) {
-    let f = first_order(p, a, b, q);
-    (
-        f.triple / f.len,
-        f.grad_t / f.len - f.grad_l * (f.triple / (f.len * f.len)),
-    )
+    let f = AreaWeighted::new(p, a, b, q);
+    (f.value, f.gradient())
 }
 
-/// Closed-form derivatives of cₑ = T/L, L = |s|, s = n_f + n_g.
-///
-/// With u₁ = a − b, u₂ = q − b, u₃ = p − a (so T = u₃·(u₁ × u₂)) and
-/// w₁ = a − p, w₂ = b − p (so n_f = w₁ × w₂):
-/// ∇c = ∇T/L − T∇L/L², ∇L = J_sᵀ n̂,
-/// ∇²c = ∇²T/L − (∇T∇Lᵀ + ∇L∇Tᵀ)/L² − T∇²L/L² + 2T∇L∇Lᵀ/L³,
-/// ∇²L = J_sᵀ(I − n̂n̂ᵀ)J_s/L + ∇²(n̂·s)|_{n̂ fixed}.
+/// Closed-form derivatives of cₑ = T/L, L = |s|, s = n_f + n_g
+/// (see [`AreaWeighted`]).
 fn area_weighted_derivatives(
     p: &Vector3<f64>,
     a: &Vector3<f64>,
     b: &Vector3<f64>,
     q: &Vector3<f64>,
 ) -> EdgeHeightDerivatives {
-    let f = first_order(p, a, b, q);
-    let (u1, u2, u3) = (a - b, q - b, p - a);
-    let mut hess_t = SMatrix::<f64, 12, 12>::zeros();
-    add_bilinear(&mut hess_t, U1, U2, &(-skew(&u3)));
-    add_bilinear(&mut hess_t, U1, U3, &skew(&u2));
-    add_bilinear(&mut hess_t, U2, U3, &(-skew(&u1)));
-    let projector = Matrix3::identity() - f.normal * f.normal.transpose();
-    let mut hess_l = f.js.transpose() * projector * f.js / f.len;
-    // ∇²(m·(u × w)) for fixed m: the bilinear form −duᵀ[m]× dw.
-    let minus_skew_n = -skew(&f.normal);
-    add_bilinear(&mut hess_l, W1, W2, &minus_skew_n);
-    add_bilinear(&mut hess_l, U1, U2, &minus_skew_n);
-
-    let (t, len) = (f.triple, f.len);
-    let value = t / len;
-    let gradient = f.grad_t / len - f.grad_l * (t / (len * len));
-    let cross_term = f.grad_t * f.grad_l.transpose();
-    let hessian = hess_t / len
-        - (cross_term + cross_term.transpose()) / (len * len)
-        - hess_l * (t / (len * len))
-        + f.grad_l * f.grad_l.transpose() * (2.0 * t / (len * len * len));
+    let f = AreaWeighted::new(p, a, b, q);
     EdgeHeightDerivatives {
-        value,
-        gradient,
-        hessian,
+        value: f.value,
+        gradient: f.gradient(),
+        hessian: f.hessian(),
     }
 }
 

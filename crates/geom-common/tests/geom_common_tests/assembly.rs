@@ -329,7 +329,23 @@ fn assembly_is_bitwise_identical_for_one_and_two_threads() {
             assembler.hessian_into(&energy, &x, PsdProjection::Abs, &mut values);
             assembler.gradient_into(&energy, &x, &mut grad);
             let value = assembler.value(&energy, &x);
-            (values, grad, value.to_bits())
+            // The one-pass variant: the same values, the energy summed per
+            // batch.
+            let (mut fused_values, mut fused_grad) = (pattern.new_values(), vec![0.0; x.len()]);
+            let fused = assembler.value_gradient_hessian_into(
+                &energy,
+                &x,
+                PsdProjection::Abs,
+                &mut fused_grad,
+                &mut fused_values,
+            );
+            assert_eq!(fused_values, values);
+            assert_eq!(fused_grad, grad);
+            assert!((fused - value).abs() <= 1e-13 * value.abs());
+            if cap == usize::MAX {
+                assert_eq!(fused.to_bits(), value.to_bits());
+            }
+            (values, grad, value.to_bits(), fused.to_bits())
         })
     };
     let one = run(1, usize::MAX);
@@ -342,6 +358,8 @@ fn assembly_is_bitwise_identical_for_one_and_two_threads() {
     // change the scatter order either.
     let batched = run(2, 36 * 100);
     assert_eq!(bits(&one.0), bits(&batched.0));
+    assert_eq!(one.3, two.3, "one-pass energies differ");
+    assert_eq!(batched.3, run(1, 36 * 100).3, "batched energies differ");
 }
 
 #[test]

@@ -39,8 +39,19 @@ fn assembly_and_time_steps_are_bitwise_identical_for_one_and_two_threads() {
         let e = assembler.value(&energy, &x);
         assembler.gradient_into(&energy, &x, &mut grad);
         assembler.hessian_into(&energy, &x, PsdProjection::None, &mut values);
+        let (mut one_values, mut one_grad) = (values.clone(), grad.clone());
+        let one = assembler.value_gradient_hessian_into(
+            &energy,
+            &x,
+            PsdProjection::None,
+            &mut one_grad,
+            &mut one_values,
+        );
         (
             e.to_bits(),
+            one.to_bits(),
+            one_grad.iter().map(|g| g.to_bits()).collect::<Vec<_>>(),
+            one_values.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
             grad.iter().map(|g| g.to_bits()).collect::<Vec<_>>(),
             values.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
         )

@@ -463,3 +463,61 @@ fn gauss_newton_bending_reaches_the_same_equilibrium() {
     let (rms, _) = geom_common::alignment::aligned_distances(&shape(&x_gn), &shape(&x_exact));
     assert!(rms < 1e-6, "{rms:e}");
 }
+
+#[test]
+fn one_pass_element_derivatives_equal_the_separate_ones() {
+    use shell_koiter::{BendingHessian, ShapeOperator};
+    let mesh = sheet();
+    let positions = deformed(&mesh, 13);
+    let operators = [
+        ShapeOperator::AveragedMidEdge(MidEdgeNormals::AreaWeighted),
+        ShapeOperator::AveragedMidEdge(MidEdgeNormals::UnitAverage),
+        ShapeOperator::MidEdgeTan,
+        ShapeOperator::MidEdgeSin,
+    ];
+    let mut rng = Pcg64::seed_from_u64(14);
+    for operator in operators {
+        for kind in [BendingHessian::Exact, BendingHessian::GaussNewton] {
+            let energy =
+                KoiterShell::with_shape_operator(&mesh, perturbed_rest(&mesh, 15), operator)
+                    .with_bending_hessian(kind);
+            let mut x = energy.initial_dofs(&positions);
+            for theta in &mut x[positions.len()..] {
+                *theta = rng.random_range(-0.3..0.3);
+            }
+            for e in 0..energy.num_elements() {
+                let x_e = gather(&energy, e, &x);
+                let n = x_e.len();
+                let mut grad = vec![0.0; n];
+                let mut hess = nalgebra::DMatrix::zeros(n, n);
+                energy.element_gradient_into(e, &x_e, &mut grad);
+                energy.element_hessian_into(e, &x_e, hess.as_view_mut());
+                let value = energy.element_value(e, &x_e);
+                let mut one_grad = vec![0.0; n];
+                let mut one_hess = nalgebra::DMatrix::zeros(n, n);
+                let one_value = energy.element_value_gradient_hessian_into(
+                    e,
+                    &x_e,
+                    &mut one_grad,
+                    one_hess.as_view_mut(),
+                );
+                // The same formulas; heights computed with or without their
+                // Hessian (and first- or second-order dual numbers) round
+                // differently, so 1e-12 relative.
+                let scale = hess.amax();
+                assert!(
+                    (&one_hess - &hess).amax() <= 1e-12 * scale,
+                    "{operator:?} {e}"
+                );
+                let g_scale = grad.iter().fold(0.0f64, |m, g| m.max(g.abs()));
+                for (a, b) in one_grad.iter().zip(&grad) {
+                    assert!((a - b).abs() <= 1e-12 * g_scale, "{operator:?} {e}");
+                }
+                assert!(
+                    (one_value - value).abs() <= 1e-12 * value.abs(),
+                    "{operator:?} {e}"
+                );
+            }
+        }
+    }
+}
