@@ -76,6 +76,12 @@ pub enum Command {
         #[command(subcommand)]
         command: MeshCommand,
     },
+    /// Performance measurements.
+    Bench {
+        /// Which solver to measure.
+        #[command(subcommand)]
+        command: crate::bench::BenchCommand,
+    },
 }
 
 /// `dreb mesh …`.

@@ -4,6 +4,7 @@
 //! usage errors exit with code 2 (clap's convention).
 
 mod args;
+mod bench;
 mod experiments;
 mod mesh_info;
 mod recording;
@@ -55,6 +56,7 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
         Command::Shell {
             command: ShellCommand::Energy(args),
         } => shell_energy::shell_energy(&args),
+        Command::Bench { command } => bench::run(&command),
     }
 }
 

@@ -30,6 +30,7 @@ use faer::linalg::evd::{ComputeEigenvectors, self_adjoint_evd, self_adjoint_evd_
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMat, SymbolicSparseColMatRef};
 use faer::{MatMut, MatRef, Par};
 use nalgebra::{DMatrix, DMatrixViewMut};
+use rayon::prelude::*;
 
 /// A sum of per-element terms $E(x) = \sum_e E_e(x|_e)$.
 ///
@@ -526,23 +527,40 @@ impl HessianPattern {
     }
 
     /// Adds the lower triangles of the dense element Hessians of elements
-    /// `start..end` (consecutive in `h_buf`) into `values`, in element order.
+    /// `start..end` (consecutive in `h_buf`) into `values`.
+    ///
+    /// The values array is cut into one contiguous range per rayon thread;
+    /// each thread walks all elements in order and adds the entries that land
+    /// in its range. Every entry thus receives its terms in element order,
+    /// whatever the number of ranges, so the result is bitwise the same for
+    /// any thread count.
     fn scatter_hessians(&self, start: usize, end: usize, h_buf: &[f64], values: &mut [f64]) {
-        let mut h_off = 0;
-        for e in start..end {
-            let n = self.dof_offsets[e + 1] - self.dof_offsets[e];
-            let h_e = &h_buf[h_off..h_off + n * n];
-            h_off += n * n;
-            let mut slots = self.slots[self.slot_offsets[e]..self.slot_offsets[e + 1]].iter();
-            for b in 0..n {
-                for a in b..n {
-                    let s = *slots.next().expect("slot count matches");
-                    if s != NO_SLOT {
-                        values[s as usize] += h_e[a + b * n];
+        let parts = rayon::current_num_threads().max(1);
+        let chunk = values.len().div_ceil(parts).max(1);
+        values
+            .par_chunks_mut(chunk)
+            .enumerate()
+            .for_each(|(i, part)| {
+                let lo = i * chunk;
+                let mut h_off = 0;
+                for e in start..end {
+                    let n = self.dof_offsets[e + 1] - self.dof_offsets[e];
+                    let h_e = &h_buf[h_off..h_off + n * n];
+                    h_off += n * n;
+                    let mut slots =
+                        self.slots[self.slot_offsets[e]..self.slot_offsets[e + 1]].iter();
+                    for b in 0..n {
+                        for a in b..n {
+                            let s = *slots.next().expect("slot count matches");
+                            // NO_SLOT (u32::MAX) lands outside every range.
+                            let local = (s as usize).wrapping_sub(lo);
+                            if local < part.len() {
+                                part[local] += h_e[a + b * n];
+                            }
+                        }
                     }
                 }
-            }
-        }
+            });
     }
 
     #[track_caller]

@@ -22,6 +22,8 @@
 //! - [`koiter_energy`]: [`KoiterShell`], the elastic energy as an
 //!   [`geom_common::assembly::ElementEnergy`], with a choice of
 //!   [`ShapeOperator`].
+//! - [`benchmark`]: the performance cases of the energy (assembly
+//!   throughput, one Newton iteration), for the bench and `dreb bench shell`.
 //! - [`diffusion`]: moisture or heat diffusion through the thickness and along
 //!   the sheet (thesis eqs. 2.4–2.5).
 //!
@@ -38,6 +40,7 @@
 //!   discrete shape operators on general meshes*, Eurographics 2006.
 #![warn(missing_docs, rustdoc::broken_intra_doc_links)]
 
+pub mod benchmark;
 mod checks;
 pub mod diffusion;
 pub mod dynamics;

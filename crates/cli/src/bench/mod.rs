@@ -1,0 +1,21 @@
+//! `dreb bench …`: performance measurements, one module per solver.
+
+use std::process::ExitCode;
+
+use clap::Subcommand;
+
+mod shell;
+
+/// `dreb bench …`.
+#[derive(Debug, Subcommand)]
+pub enum BenchCommand {
+    /// Koiter shell: assembly throughput and one Newton iteration.
+    Shell(shell::ShellBenchArgs),
+}
+
+/// Runs the chosen benchmark.
+pub fn run(command: &BenchCommand) -> anyhow::Result<ExitCode> {
+    match command {
+        BenchCommand::Shell(args) => shell::run(args),
+    }
+}

@@ -1,0 +1,170 @@
+//! `dreb bench shell`: value + gradient + Hessian assembly throughput of the
+//! Koiter energy on 10k- and 100k-face meshes, and the time of one Newton
+//! iteration (assembly, factorisation, solve) on the 4921-vertex disk, each
+//! with one thread and with all threads. The cases are
+//! [`shell_koiter::benchmark`]'s, the same as `cargo bench -p shell-koiter`.
+
+use std::process::ExitCode;
+use std::time::Instant;
+
+use anyhow::Result;
+use geom_common::assembly::{Assembler, HessianPattern, PsdProjection};
+use serde::Serialize;
+use shell_koiter::benchmark::{NewtonIteration, bent_grid, newton_disk};
+
+/// Options of `dreb bench shell`.
+#[derive(Debug, clap::Args)]
+pub struct ShellBenchArgs {
+    /// Timed repetitions of each measurement; the fastest is reported.
+    #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u32).range(1..))]
+    repeats: u32,
+    /// Print JSON instead of a table.
+    #[arg(long)]
+    json: bool,
+}
+
+/// One assembly measurement.
+#[derive(Debug, Serialize)]
+struct Assembly {
+    faces: usize,
+    threads: usize,
+    seconds: f64,
+    faces_per_second: f64,
+}
+
+/// One Newton iteration measurement.
+#[derive(Debug, Serialize)]
+struct Iteration {
+    vertices: usize,
+    threads: usize,
+    seconds: f64,
+}
+
+#[derive(Debug, Serialize)]
+struct Report {
+    /// Whether the binary was built with optimisations.
+    optimized: bool,
+    /// The 1-minute load average when the run started (other processes
+    /// share the cores and slow every figure down).
+    load_average: Option<f64>,
+    assembly: Vec<Assembly>,
+    newton_iteration: Vec<Iteration>,
+}
+
+/// Runs the measurements and prints them.
+pub fn run(args: &ShellBenchArgs) -> Result<ExitCode> {
+    let all = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let mut thread_counts = vec![1];
+    if all > 1 {
+        thread_counts.push(all);
+    }
+    let pools = thread_counts
+        .iter()
+        .map(|&n| rayon::ThreadPoolBuilder::new().num_threads(n).build())
+        .collect::<std::result::Result<Vec<_>, _>>()?;
+    let mut report = Report {
+        optimized: !cfg!(debug_assertions),
+        load_average: load_average(),
+        assembly: Vec::new(),
+        newton_iteration: Vec::new(),
+    };
+
+    for faces in [10_000, 100_000] {
+        let case = bent_grid(faces)?;
+        let pattern = HessianPattern::new(&case.energy, case.x.len());
+        let mut values = pattern.new_values();
+        let mut grad = vec![0.0; case.x.len()];
+        let mut assembler = Assembler::new(pattern);
+        for (pool, &threads) in pools.iter().zip(&thread_counts) {
+            let seconds = fastest(args.repeats, || {
+                pool.install(|| {
+                    assembler.value_gradient_hessian_into(
+                        &case.energy,
+                        &case.x,
+                        PsdProjection::None,
+                        &mut grad,
+                        &mut values,
+                    );
+                });
+                Ok(())
+            })?;
+            report.assembly.push(Assembly {
+                faces: case.faces,
+                threads,
+                seconds,
+                faces_per_second: case.faces as f64 / seconds,
+            });
+        }
+    }
+
+    let case = newton_disk()?;
+    let mut iteration = NewtonIteration::new(&case)?;
+    for (pool, &threads) in pools.iter().zip(&thread_counts) {
+        let seconds = fastest(args.repeats, || {
+            pool.install(|| iteration.run(&case))?;
+            Ok(())
+        })?;
+        report.newton_iteration.push(Iteration {
+            vertices: case.vertices,
+            threads,
+            seconds,
+        });
+    }
+
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        print_table(&report);
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The fastest of `repeats` timed calls, after one untimed warm-up call.
+fn fastest(repeats: u32, mut f: impl FnMut() -> Result<()>) -> Result<f64> {
+    f()?;
+    let mut best = f64::INFINITY;
+    for _ in 0..repeats {
+        let start = Instant::now();
+        f()?;
+        best = best.min(start.elapsed().as_secs_f64());
+    }
+    Ok(best)
+}
+
+fn load_average() -> Option<f64> {
+    let text = std::fs::read_to_string("/proc/loadavg").ok()?;
+    text.split_whitespace().next()?.parse().ok()
+}
+
+fn print_table(report: &Report) {
+    if !report.optimized {
+        println!("warning: built without optimisations; use `cargo run --release`");
+    }
+    if let Some(load) = report.load_average {
+        println!("load average (1 min): {load:.2}");
+    }
+    println!("Koiter value + gradient + Hessian assembly (one pass, into the CSR matrix)");
+    println!(
+        "{:>8} {:>8} {:>12} {:>14}",
+        "faces", "threads", "time [ms]", "faces/s"
+    );
+    for a in &report.assembly {
+        println!(
+            "{:>8} {:>8} {:>12.2} {:>14.0}",
+            a.faces,
+            a.threads,
+            1e3 * a.seconds,
+            a.faces_per_second
+        );
+    }
+    println!("One Newton iteration (assembly + numeric factorisation + solve)");
+    println!("{:>8} {:>8} {:>12}", "vertices", "threads", "time [ms]");
+    for i in &report.newton_iteration {
+        println!(
+            "{:>8} {:>8} {:>12.2}",
+            i.vertices,
+            i.threads,
+            1e3 * i.seconds
+        );
+    }
+}

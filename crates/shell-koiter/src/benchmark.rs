@@ -1,0 +1,137 @@
+//! The performance cases of the Koiter energy, shared by the criterion
+//! bench (`cargo bench -p shell-koiter`) and `dreb bench shell`.
+//!
+//! - [`bent_grid`]: a unit square grid of about the requested number of
+//!   faces, bent out of plane so every bending term is non-zero (assembly
+//!   throughput).
+//! - [`newton_disk`]: the 4921-vertex disk (40 rings) of the disk-to-sphere
+//!   scene at a curved state, with one pinned vertex (one Newton
+//!   iteration: assembly, factorisation, solve).
+
+use geom_common::assembly::{Assembler, HessianPattern, PsdProjection};
+use geom_common::generators::{self, DiagonalPattern};
+use geom_common::linear_solver::SparseCholesky;
+
+use crate::error::Result;
+use crate::{KoiterShell, MidEdgeNormals, ShellRestState, StVK};
+
+/// An energy with the point it is evaluated at.
+#[derive(Debug)]
+pub struct Case {
+    /// The averaged mid-edge Koiter energy (area-weighted normals).
+    pub energy: KoiterShell,
+    /// Vertex coordinates, flat.
+    pub x: Vec<f64>,
+    /// Number of faces (elements).
+    pub faces: usize,
+    /// Number of vertices.
+    pub vertices: usize,
+}
+
+/// A grid of about `faces` faces on the unit square, z = 0.2 sin 3x cos 2y,
+/// thickness 10⁻³, E = 10⁶, ν = 0.3, rest state the flat grid.
+///
+/// # Errors
+/// Mesh generation or rest-state errors (`faces` too small).
+pub fn bent_grid(faces: usize) -> Result<Case> {
+    let n = ((faces / 2) as f64).sqrt().round() as usize;
+    let mesh = generators::grid(1.0, 1.0, n, n, DiagonalPattern::Fixed)?;
+    let x = mesh
+        .positions()
+        .iter()
+        .flat_map(|p| [p.x, p.y, 0.2 * (3.0 * p.x).sin() * (2.0 * p.y).cos()])
+        .collect();
+    let rest = ShellRestState::from_rest_mesh(
+        &mesh,
+        MidEdgeNormals::AreaWeighted,
+        1e-3,
+        StVK::new(1e6, 0.3),
+    )?;
+    Ok(Case {
+        energy: KoiterShell::new(&mesh, rest, MidEdgeNormals::AreaWeighted),
+        x,
+        faces: mesh.num_faces(),
+        vertices: mesh.num_vertices(),
+    })
+}
+
+/// The unit disk with 40 rings (4921 vertices) lifted to the paraboloid
+/// z = (x² + y²)/2, thickness 10⁻², E = 10⁵, ν = 0.3, flat rest state.
+///
+/// # Errors
+/// Mesh generation or rest-state errors.
+pub fn newton_disk() -> Result<Case> {
+    let mesh = generators::disk(1.0, 40)?;
+    let x = mesh
+        .positions()
+        .iter()
+        .flat_map(|p| [p.x, p.y, 0.5 * (p.x * p.x + p.y * p.y)])
+        .collect();
+    let rest = ShellRestState::from_rest_mesh(
+        &mesh,
+        MidEdgeNormals::AreaWeighted,
+        1e-2,
+        StVK::new(1e5, 0.3),
+    )?;
+    Ok(Case {
+        energy: KoiterShell::new(&mesh, rest, MidEdgeNormals::AreaWeighted),
+        x,
+        faces: mesh.num_faces(),
+        vertices: mesh.num_vertices(),
+    })
+}
+
+/// The buffers of one Newton iteration on a [`Case`]: vertex 0 pinned (no
+/// rigid translations), the symbolic factorisation done once.
+#[derive(Debug)]
+pub struct NewtonIteration {
+    assembler: Assembler,
+    cholesky: SparseCholesky,
+    values: Vec<f64>,
+    grad: Vec<f64>,
+    rhs: Vec<f64>,
+}
+
+impl NewtonIteration {
+    /// Pattern, assembler and symbolic factorisation for `case`.
+    ///
+    /// # Errors
+    /// Symbolic factorisation errors.
+    pub fn new(case: &Case) -> Result<Self> {
+        let pattern = HessianPattern::with_removed_dofs(&case.energy, case.x.len(), &[0, 1, 2]);
+        let cholesky = SparseCholesky::from_pattern(&pattern)?;
+        Ok(Self {
+            values: pattern.new_values(),
+            grad: vec![0.0; case.x.len()],
+            rhs: vec![0.0; pattern.num_free()],
+            cholesky,
+            assembler: Assembler::new(pattern),
+        })
+    }
+
+    /// One iteration: energy, gradient and Hessian in one pass, a diagonal
+    /// shift of 10³ (standing in for the mass term of a time step, so the
+    /// factorisation always succeeds), numeric factorisation and solve.
+    /// Returns the energy.
+    ///
+    /// # Errors
+    /// Numeric factorisation errors.
+    pub fn run(&mut self, case: &Case) -> Result<f64> {
+        let energy = self.assembler.value_gradient_hessian_into(
+            &case.energy,
+            &case.x,
+            PsdProjection::None,
+            &mut self.grad,
+            &mut self.values,
+        );
+        for &slot in self.assembler.pattern().diagonal_slots() {
+            self.values[slot] += 1e3;
+        }
+        self.cholesky.factor(&self.values)?;
+        self.assembler
+            .pattern()
+            .gather_free(&self.grad, &mut self.rhs);
+        self.cholesky.solve_in_place(&mut self.rhs);
+        Ok(energy)
+    }
+}
