@@ -128,6 +128,12 @@ pub enum Command {
         #[command(subcommand)]
         command: MeshCommand,
     },
+    /// Performance measurements.
+    Bench {
+        /// Which solver to measure.
+        #[command(subcommand)]
+        command: crate::bench::BenchCommand,
+    },
 }
 
 /// `dreb mesh …`.
