@@ -48,9 +48,11 @@
 //! signed like the mid-edge heights: negative where the surface bends away
 //! from its normal (a sphere with outward normals).
 
+use geom_common::TriMesh;
 use nalgebra::{Matrix2, SVector, Vector3};
 use num_dual::{Dual2SVec64, DualNum};
 
+use crate::fundamental_forms::{first_fundamental_form, second_form_from_heights};
 use crate::midedge::EdgeHeightDerivatives;
 
 /// tan(θ/2) of the hinge `x` = `[p, a, b, q]`, for any scalar type.
@@ -148,4 +150,22 @@ pub fn rest_half_angle_tangents(a_bar: &Matrix2<f64>, b_bar: &Matrix2<f64>) -> [
     let c = [c0, 0.5 * b_bar[(0, 0)] - c0, 0.5 * b_bar[(1, 1)] - c0];
     let h = rest_heights(a_bar);
     std::array::from_fn(|e| c[e] / h[e])
+}
+
+/// The first form a⁰ and the hinge second form b⁰_H of every face of `mesh`
+/// (rest metric ā = a⁰): the "no growth" rest state of the hinge operator,
+/// at which its energy vanishes.
+pub fn hinge_rest_forms_of(mesh: &TriMesh) -> (Vec<Matrix2<f64>>, Vec<Matrix2<f64>>) {
+    let x = mesh.positions();
+    mesh.faces()
+        .iter()
+        .zip(mesh.topology().opposite_vertices())
+        .map(|(face, opp)| {
+            let v: [Vector3<f64>; 3] = face.map(|i| x[i]);
+            let q = opp.map(|o| o.map(|i| x[i]));
+            let a = first_fundamental_form(&v);
+            let b = second_form_from_heights(&hinge_edge_heights(&v, &q, &a));
+            (a, b)
+        })
+        .unzip()
 }

@@ -3,8 +3,9 @@
 //! E = Σ_f (√det ā_f / 2) [ (h/4) ‖ā⁻¹a − I‖²_SV + (h³/12) ‖ā⁻¹(b − b̄)‖²_SV ],
 //!
 //! with b from one of the [`ShapeOperator`]s: the averaged mid-edge operator
-//! ([`crate::midedge`]) or a mid-edge operator with one director angle per
-//! edge ([`crate::midedge_director`]).
+//! ([`crate::midedge`]), a mid-edge operator with one director angle per
+//! edge ([`crate::midedge_director`]), or the hinge-based operator of §2.6
+//! ([`crate::hinge`]).
 //!
 //! ## Global DOF layout
 //! `3·|V|` vertex coordinates `[x₀, y₀, z₀, x₁, …]`, then, for the director
@@ -30,6 +31,10 @@ use crate::error::{Result, ShellError};
 use crate::fundamental_forms::{
     FIRST_FORM_BASIS, SECOND_FORM_BASIS, first_fundamental_form, matrix, second_form_from_heights,
 };
+use crate::hinge::{
+    half_angle_tangent_derivatives, half_angle_tangent_generic, half_angle_tangent_gradient,
+    rest_heights,
+};
 use crate::material::StVK;
 use crate::midedge::{
     MidEdgeNormals, edge_height_derivatives, edge_height_generic, edge_height_gradient,
@@ -51,13 +56,16 @@ pub enum ShapeOperator {
     MidEdgeTan,
     /// One director angle per edge, edge heights −hₑ sin ψ.
     MidEdgeSin,
+    /// Hinge angles (thesis §2.6, after Gingold et al.): edge heights
+    /// h̄ₑ tan(θₑ/2) with h̄ₑ the rest height over the edge; no extra DOFs.
+    Hinge,
 }
 
 impl ShapeOperator {
     /// The director variant, if the operator has per-edge angles.
     pub fn director(self) -> Option<DirectorVariant> {
         match self {
-            Self::AveragedMidEdge(_) => None,
+            Self::AveragedMidEdge(_) | Self::Hinge => None,
             Self::MidEdgeTan => Some(DirectorVariant::Tan),
             Self::MidEdgeSin => Some(DirectorVariant::Sin),
         }
@@ -310,6 +318,13 @@ impl KoiterShell {
                         0.0
                     }
                 }
+                ShapeOperator::Hinge => {
+                    if interior {
+                        rest_heights(self.rest.a_bar(f))[e] * half_angle_tangent_generic(&hinge)
+                    } else {
+                        0.0
+                    }
+                }
                 _ => director_edge_height(
                     self.director_edge(f, e, &hinge, xf),
                     self.operator.director().expect("director operator"),
@@ -477,8 +492,8 @@ impl KoiterShell {
         }
     }
 
-    /// Energy of face `f` with the averaged operator (`normals`) at compact
-    /// local DOFs `x_e`, adding its gradient to `grad` and, if asked, its
+    /// Energy of face `f` with the averaged mid-edge operator (`normals`
+    /// given) or the hinge operator (`None`) at compact local DOFs `x_e`, adding its gradient to `grad` and, if asked, its
     /// Hessian to `hess` (compact layout, top-left n×n).
     ///
     /// Bending goes through the edge heights cₑ (thesis §2.3, b linear in
@@ -489,7 +504,7 @@ impl KoiterShell {
         &self,
         f: usize,
         x_e: &[f64],
-        normals: MidEdgeNormals,
+        normals: Option<MidEdgeNormals>,
         grad: &mut SVector<f64, AVERAGED>,
         mut hess: Option<&mut SMatrix<f64, AVERAGED, AVERAGED>>,
     ) -> f64 {
@@ -502,18 +517,31 @@ impl KoiterShell {
         let mut heights = [0.0; 3];
         let mut g = SMatrix::<f64, AVERAGED, 3>::zeros();
         let mut hinge_hessians: [Option<(SMatrix<f64, 12, 12>, [usize; 4])>; 3] = [None; 3];
+        let rest_height = rest_heights(self.rest.a_bar(f));
         for e in 0..3 {
             let Some(q) = self.opposite_slots[f][e] else {
                 continue;
             };
             let slots = [e, (e + 1) % 3, (e + 2) % 3, usize::from(q)];
             let [p, a, b, q] = slots.map(|s| local_vertex(x_e, s));
-            let (value, gradient) = if second {
-                let d = edge_height_derivatives(&p, &a, &b, &q, normals);
-                hinge_hessians[e] = Some((d.hessian, slots));
-                (d.value, d.gradient)
-            } else {
-                edge_height_gradient(&p, &a, &b, &q, normals)
+            let (value, gradient) = match (normals, second) {
+                (Some(normals), true) => {
+                    let d = edge_height_derivatives(&p, &a, &b, &q, normals);
+                    hinge_hessians[e] = Some((d.hessian, slots));
+                    (d.value, d.gradient)
+                }
+                (Some(normals), false) => edge_height_gradient(&p, &a, &b, &q, normals),
+                // The hinge operator: cₑ = h̄ₑ tan(θₑ/2).
+                (None, true) => {
+                    let d = half_angle_tangent_derivatives(&pack(&[p, a, b, q]));
+                    let h = rest_height[e];
+                    hinge_hessians[e] = Some((d.hessian * h, slots));
+                    (h * d.value, d.gradient * h)
+                }
+                (None, false) => {
+                    let (value, gradient) = half_angle_tangent_gradient(&pack(&[p, a, b, q]));
+                    (rest_height[e] * value, gradient * rest_height[e])
+                }
             };
             heights[e] = value;
             for (k, &s) in slots.iter().enumerate() {
@@ -603,12 +631,12 @@ impl KoiterShell {
     ) -> f64 {
         let n = x_e.len();
         match self.operator {
-            ShapeOperator::AveragedMidEdge(normals) => {
+            ShapeOperator::AveragedMidEdge(_) | ShapeOperator::Hinge => {
                 let mut g = SVector::<f64, AVERAGED>::zeros();
                 let mut h = hess
                     .as_ref()
                     .map(|_| SMatrix::<f64, AVERAGED, AVERAGED>::zeros());
-                let value = self.averaged_element(f, x_e, normals, &mut g, h.as_mut());
+                let value = self.averaged_element(f, x_e, self.normals(), &mut g, h.as_mut());
                 for (gi, local) in grad.iter_mut().zip(&g) {
                     *gi += local;
                 }
@@ -790,6 +818,11 @@ impl ElementEnergy for DirectorAngles<'_> {
             hess[(e, e)] += t.bend_scale * dw * d[e].2;
         }
     }
+}
+
+/// Four vertices as one 12-vector `[p, a, b, q]`.
+fn pack(v: &[Vector3<f64>; 4]) -> [f64; 12] {
+    std::array::from_fn(|k| v[k / 3][k % 3])
 }
 
 fn local_vertex(x_e: &[f64], slot: usize) -> Vector3<f64> {

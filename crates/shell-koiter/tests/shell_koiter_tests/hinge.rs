@@ -3,21 +3,26 @@
 //! with the mid-edge operator on curved meshes.
 
 use geom_common::TriMesh;
-use geom_common::generators;
-use geom_common::testing::{check_gradient, check_hessian};
+use geom_common::assembly::{Assembler, ElementEnergy, HessianPattern};
+use geom_common::generators::{self, DiagonalPattern};
+use geom_common::testing::{
+    check_element_gradient, check_element_hessian, check_energy_gradient, check_energy_hessian,
+    check_gradient, check_hessian,
+};
 use nalgebra::{Matrix2, Rotation3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64;
-use shell_koiter::MidEdgeNormals;
 use shell_koiter::fundamental_forms::{
     edge_heights, first_fundamental_form, second_form_from_heights,
 };
 use shell_koiter::hinge::{
     half_angle_tangent, half_angle_tangent_derivatives, half_angle_tangent_generic,
-    half_angle_tangent_gradient, hinge_edge_heights, rest_half_angle_tangents, rest_heights,
+    half_angle_tangent_gradient, hinge_edge_heights, hinge_rest_forms_of, rest_half_angle_tangents,
+    rest_heights,
 };
+use shell_koiter::{KoiterShell, MidEdgeNormals, ShapeOperator, ShellRestState, StVK};
 
-use super::koiter_energy::FD_TOLERANCE;
+use super::koiter_energy::{FD_TOLERANCE, deformed, gather, perturbed_rest, sheet};
 
 /// A random non-degenerate hinge `[p, a, b, q]` folded by up to ±1.2 rad.
 fn random_hinge(rng: &mut Pcg64) -> [f64; 12] {
@@ -205,4 +210,116 @@ fn hinge_and_midedge_heights_agree_to_first_order() {
     };
     let (coarse, fine) = (relative_gap(16), relative_gap(32));
     assert!(fine < 0.3 * coarse && fine < 0.01, "{coarse} {fine}");
+}
+
+#[test]
+fn hinge_energy_derivatives_match_finite_differences() {
+    // Boundary and interior faces, non-Euclidean ā and non-zero b̄.
+    let mesh = sheet();
+    let energy =
+        KoiterShell::with_shape_operator(&mesh, perturbed_rest(&mesh, 21), ShapeOperator::Hinge);
+    let x = deformed(&mesh, 22);
+    for e in 0..energy.num_elements() {
+        let x_e = gather(&energy, e, &x);
+        check_element_gradient(&energy, e, &x_e, e as u64).assert_ok(FD_TOLERANCE);
+        check_element_hessian(&energy, e, &x_e, e as u64).assert_ok(FD_TOLERANCE);
+    }
+    let pattern = HessianPattern::new(&energy, x.len());
+    check_energy_gradient(&energy, &pattern, &x, 5).assert_ok(FD_TOLERANCE);
+    check_energy_hessian(&energy, &pattern, &x, 6).assert_ok(FD_TOLERANCE);
+}
+
+#[test]
+fn hinge_energy_vanishes_at_its_rest_state_and_is_invariant() {
+    let mesh =
+        generators::jitter_interior(&generators::icosphere(1.0, 2).unwrap(), 0.3, 4).unwrap();
+    let (a0, b0) = hinge_rest_forms_of(&mesh);
+    let n = a0.len();
+    let material = StVK::new(1.0, 0.3);
+    let rest = ShellRestState::try_new(a0, b0, vec![0.05; n], vec![material; n]).unwrap();
+    let energy = KoiterShell::with_shape_operator(&mesh, rest, ShapeOperator::Hinge);
+    let x: Vec<f64> = mesh
+        .positions()
+        .iter()
+        .flat_map(|p| [p.x, p.y, p.z])
+        .collect();
+    let (s, b) = energy.energies(&x);
+    assert!(s.abs() < 1e-20 && b.abs() < 1e-20, "{s} {b}");
+    let pattern = HessianPattern::new(&energy, x.len());
+    let mut assembler = Assembler::new(pattern);
+    let mut g = vec![0.0; x.len()];
+    assembler.gradient_into(&energy, &x, &mut g);
+    assert!(g.iter().all(|v| v.abs() < 1e-12));
+    // A deformed state: the energy is unchanged by a rigid motion.
+    let y = deformed(&mesh, 9);
+    let rot = Rotation3::from_euler_angles(0.4, 1.0, -0.7);
+    let moved: Vec<f64> = y
+        .chunks(3)
+        .flat_map(|p| {
+            let q = rot * Vector3::new(p[0], p[1], p[2]) + Vector3::new(1.0, -2.0, 0.5);
+            [q.x, q.y, q.z]
+        })
+        .collect();
+    let (e0, e1) = (energy.energies(&y), energy.energies(&moved));
+    assert!(((e0.0 + e0.1) - (e1.0 + e1.1)).abs() < 1e-10 * (e0.0 + e0.1));
+}
+
+#[test]
+fn hinge_bending_energy_of_cylinders_on_fixed_and_alternating_grids() {
+    // Bending energy of the unit square bent isometrically onto a cylinder
+    // of radius ½ whose axis makes θ with the y axis, over the continuum
+    // (h³/12)(α/2 + β)κ². Measured at 32 / 64 cells per side:
+    //   fixed,       θ = 0:   0.969 0.985 → 1 (boundary layer, O(h))
+    //   fixed,       θ = π/4: 1.000 at 64
+    //   alternating, θ = π/4: 1.625 1.638
+    // The hinge operator agrees with the averaged mid-edge operator to first
+    // order, and inherits its inconsistency on checkerboard grids (the
+    // mid-edge operator measures 1.625 1.637 there).
+    let ratio = |pattern: DiagonalPattern, n: usize, theta: f64| {
+        let (axis, across) = ((theta.cos(), theta.sin()), (-theta.sin(), theta.cos()));
+        let (r, h, material) = (0.5, 0.01, StVK::new(1.0, 0.3));
+        let continuum = h * h * h / 12.0 * (0.5 * material.alpha + material.beta) / (r * r);
+        let mesh = generators::grid(1.0, 1.0, n, n, pattern).unwrap();
+        let (a0, b0) = hinge_rest_forms_of(&mesh);
+        let m = a0.len();
+        let rest = ShellRestState::try_new(a0, b0, vec![h; m], vec![material; m]).unwrap();
+        let energy = KoiterShell::with_shape_operator(&mesh, rest, ShapeOperator::Hinge);
+        let x: Vec<f64> = mesh
+            .positions()
+            .iter()
+            .flat_map(|p| {
+                let (px, py) = (p.x - 0.5, p.y - 0.5);
+                let u = px * across.0 + py * across.1;
+                let v = px * axis.0 + py * axis.1;
+                let s = r * (u / r).sin();
+                [
+                    s * across.0 + v * axis.0,
+                    s * across.1 + v * axis.1,
+                    r * (1.0 - (u / r).cos()),
+                ]
+            })
+            .collect();
+        energy.energies(&x).1 / continuum
+    };
+    let (coarse, fine) = (
+        ratio(DiagonalPattern::Fixed, 32, 0.0),
+        ratio(DiagonalPattern::Fixed, 64, 0.0),
+    );
+    assert!(
+        (fine - 1.0).abs() < 0.02 && (fine - 1.0).abs() < (coarse - 1.0).abs(),
+        "fixed: {coarse} {fine}"
+    );
+    let (coarse, fine) = (
+        ratio(
+            DiagonalPattern::Alternating,
+            32,
+            std::f64::consts::FRAC_PI_4,
+        ),
+        ratio(
+            DiagonalPattern::Alternating,
+            64,
+            std::f64::consts::FRAC_PI_4,
+        ),
+    );
+    assert!((fine - 1.64).abs() < 0.01, "alternating: {coarse} {fine}");
 }
