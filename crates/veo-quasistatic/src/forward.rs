@@ -1,0 +1,627 @@
+//! The quasistatic forward simulator: equilibrium positions
+//! $y = \arg\min_y E(y)$ (thesis eq. 4.1) with
+//! $E = E_{NH} + E_W + E_A$ (eq. 4.5–4.7), found by Newton's method.
+//!
+//! ## Energy terms and element layout
+//! [`VeoEnergy`] is an [`ElementEnergy`] with `2n` elements over the `3n`
+//! DOFs of the object (point `i` owns `3i..3i+3`):
+//! - element `i < n`: the neighbourhood term $V_i \Psi_{NH}(F_i)$ of eq. 4.5,
+//!   local DOFs = stencil `i` (centre, then its neighbours, three each);
+//! - element `n + i`: the point term of point `i`, local DOFs = its three:
+//!   $-\mathbf f_i\cdot(\mathbf y_i - \mathbf x_i)$ (eq. 4.6 up to a
+//!   constant; `f` is the applied force, so its
+//!   potential is $-\mathbf f\cdot\mathbf y$ and the minimum balances
+//!   internal forces against `f`), with gravity folded into
+//!   $\mathbf f_i \mathrel{+}= \rho V_i \mathbf g$, plus the attraction
+//!   $\alpha\|\mathbf y_i - \mathbf x_i^*\|^2$ of eq. 4.7 when the frame
+//!   gives a target $\mathbf x_i^*$.
+//!
+//! Fixed points are removed DOFs of the [`HessianPattern`]; they stay at
+//! their rest positions.
+//!
+//! ## Hessian projection
+//! Newton needs a positive definite Hessian (thesis §4.2.3 projects "per
+//! neighbourhood"). The neighbourhood Hessian is $V_i J_i^\top
+//! (\partial^2\Psi/\partial F^2) J_i$ with the constant MLS Jacobian $J_i$,
+//! so projecting the 9×9 $\partial^2\Psi/\partial F^2$ onto eigenvalues
+//! $\ge \varepsilon\mu_i$ already makes the $3(k+1)$-square block positive
+//! semi-definite. That costs one 9×9 eigen-decomposition instead of a
+//! 21×21 one for k = 6 (and is skipped entirely by a Cholesky test when no
+//! eigenvalue is below the floor). The floor is relative to μᵢ because
+//! ∂²Ψ/∂F² at rest is $\mu I + \dots$, so ε is a fraction of the local
+//! stiffness whatever the units. The remaining null space (rigid motions)
+//! is removed by the fixed points and targets, or else by the Newton solver's
+//! diagonal-shift fallback.
+//!
+//! ## Convergence
+//! A solve stops when $\|\nabla E\|_2$ over the free DOFs falls below
+//! [`ForwardOptions::relative_tolerance`] × the norm of the external load
+//! (applied forces, gravity and the attraction at the starting point), or
+//! below [`ForwardOptions::absolute_tolerance`].
+
+use std::sync::Mutex;
+
+use geom_common::assembly::{Assembler, ElementEnergy, HessianPattern};
+use geom_common::linear_solver::SparseCholesky;
+use geom_common::newton::{Convergence, Newton, NewtonOptions, Objective};
+use nalgebra::{DMatrixViewMut, Matrix3, Vector3};
+
+use crate::error::{Result, VeoError};
+use crate::material::LameField;
+use crate::neo_hookean::{self, project_eigenvalues};
+use crate::object::ElasticObject;
+
+/// Which neighbourhood Hessian an energy assembles.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum HessianKind {
+    /// The exact Hessian (adjoint solves, derivative checks).
+    Exact,
+    /// ∂²Ψ/∂F² projected onto eigenvalues ≥ `floor · μᵢ` (Newton).
+    Projected {
+        /// ε, relative to μᵢ.
+        floor: f64,
+    },
+}
+
+/// External loads of one frame.
+#[derive(Debug, Clone, Copy)]
+pub struct Loads<'a> {
+    /// Applied force per point (eq. 4.6); one entry per reference point.
+    pub forces: &'a [Vector3<f64>],
+    /// Attraction targets $(q, \mathbf x_q^*)$ of attached points (eq. 4.7).
+    pub targets: &'a [(usize, Vector3<f64>)],
+}
+
+/// Options of the forward solver.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ForwardOptions {
+    /// Gravitational acceleration (direction and magnitude).
+    pub gravity: Vector3<f64>,
+    /// Mass density ρ; gravity on point `i` is ρ Vᵢ g.
+    pub density: f64,
+    /// Attraction constant α of eq. 4.7.
+    pub attraction: f64,
+    /// Eigenvalue floor ε of the Newton Hessian, relative to μᵢ.
+    pub projection_floor: f64,
+    /// Gradient tolerance relative to the external load.
+    pub relative_tolerance: f64,
+    /// Absolute gradient tolerance.
+    pub absolute_tolerance: f64,
+    /// Newton iterations allowed.
+    pub max_iterations: usize,
+}
+
+impl Default for ForwardOptions {
+    /// No gravity, ρ = 0, α = 10⁴, ε = 10⁻⁴, relative tolerance 10⁻⁹,
+    /// absolute 10⁻¹², 100 iterations.
+    fn default() -> Self {
+        Self {
+            gravity: Vector3::zeros(),
+            density: 0.0,
+            attraction: 1e4,
+            projection_floor: 1e-4,
+            relative_tolerance: 1e-9,
+            absolute_tolerance: 1e-12,
+            max_iterations: 100,
+        }
+    }
+}
+
+/// Loads of one frame after validation, resolved per point.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ResolvedLoads {
+    /// Total force per point: applied force plus gravity.
+    pub forces: Vec<Vector3<f64>>,
+    /// Attraction target per point, if any.
+    pub targets: Vec<Option<Vector3<f64>>>,
+}
+
+/// The total energy $E = E_{NH} + E_W + E_A$ of one frame (module docs
+/// for the element layout).
+#[derive(Debug, Clone, Copy)]
+pub struct VeoEnergy<'a> {
+    /// The object.
+    pub object: &'a ElasticObject,
+    /// The Lamé parameters.
+    pub lame: &'a LameField,
+    /// The frame's loads.
+    pub loads: &'a ResolvedLoads,
+    /// Attraction constant α.
+    pub attraction: f64,
+    /// Which neighbourhood Hessian to assemble.
+    pub hessian: HessianKind,
+}
+
+impl VeoEnergy<'_> {
+    fn n(&self) -> usize {
+        self.object.len()
+    }
+
+    #[allow(non_snake_case)]
+    fn deformation_gradient(&self, i: usize, x_e: &[f64]) -> Matrix3<f64> {
+        self.object
+            .stencils()
+            .deformation_gradient_from_local(i, x_e)
+    }
+}
+
+impl ElementEnergy for VeoEnergy<'_> {
+    fn num_elements(&self) -> usize {
+        2 * self.n()
+    }
+
+    fn element_dofs(&self, e: usize) -> &[usize] {
+        let n = self.n();
+        if e < n {
+            self.object.stencil_dofs(e)
+        } else {
+            self.object.point_dofs(e - n)
+        }
+    }
+
+    #[allow(non_snake_case)]
+    fn element_value(&self, e: usize, x_e: &[f64]) -> f64 {
+        let n = self.n();
+        if e < n {
+            let F = self.deformation_gradient(e, x_e);
+            self.object.volumes()[e] * neo_hookean::energy_density(&F, self.lame.get(e))
+        } else {
+            let i = e - n;
+            let y = Vector3::new(x_e[0], x_e[1], x_e[2]);
+            // Work measured from the rest position: the same gradient as
+            // −f·y, but a value of the size of the energy changes, so the
+            // line search's Armijo test is not swamped by rounding of large
+            // constant terms.
+            let mut value = -self.loads.forces[i].dot(&(y - self.object.rest_positions()[i]));
+            if let Some(target) = self.loads.targets[i] {
+                value += self.attraction * (y - target).norm_squared();
+            }
+            value
+        }
+    }
+
+    #[allow(non_snake_case)]
+    fn element_gradient_into(&self, e: usize, x_e: &[f64], grad: &mut [f64]) {
+        let n = self.n();
+        if e < n {
+            let F = self.deformation_gradient(e, x_e);
+            let P = neo_hookean::first_piola(&F, self.lame.get(e)) * self.object.volumes()[e];
+            self.object.stencils().gradient_into(e, &P, grad);
+        } else {
+            let i = e - n;
+            let y = Vector3::new(x_e[0], x_e[1], x_e[2]);
+            let mut g = -self.loads.forces[i];
+            if let Some(target) = self.loads.targets[i] {
+                g += (y - target) * (2.0 * self.attraction);
+            }
+            grad.copy_from_slice(g.as_slice());
+        }
+    }
+
+    #[allow(non_snake_case)]
+    fn element_hessian_into(&self, e: usize, x_e: &[f64], mut hess: DMatrixViewMut<'_, f64>) {
+        let n = self.n();
+        if e < n {
+            let F = self.deformation_gradient(e, x_e);
+            let lame = self.lame.get(e);
+            let mut h = neo_hookean::stiffness(&F, lame);
+            if let HessianKind::Projected { floor } = self.hessian {
+                project_eigenvalues(&mut h, floor * lame.mu);
+            }
+            h *= self.object.volumes()[e];
+            self.object.stencils().hessian_into(e, &h, hess);
+        } else if self.loads.targets[e - n].is_some() {
+            for d in 0..3 {
+                hess[(d, d)] = 2.0 * self.attraction;
+            }
+        }
+    }
+
+    fn element_max_step(&self, _e: usize, _x_e: &[f64], _dx_e: &[f64]) -> f64 {
+        // J ≤ 0 is rejected through the infinite energy in the line search;
+        // a closed-form bound would need the roots of a cubic per stencil.
+        f64::INFINITY
+    }
+}
+
+/// The outcome of one forward solve.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ForwardReport {
+    /// Newton iterations.
+    pub iterations: usize,
+    /// Final total energy.
+    pub energy: f64,
+    /// Final ‖∇E‖ over the free DOFs.
+    pub gradient_norm: f64,
+    /// The gradient threshold used.
+    pub tolerance: f64,
+    /// Iterations whose Hessian needed a diagonal shift to be factored.
+    pub shifts_used: usize,
+    /// Whether the run stopped on the step-size test rather than the
+    /// gradient test (the gradient then sits at its rounding floor).
+    pub stopped_on_step: bool,
+}
+
+/// Buffers and factorisations of one solve at a time.
+#[derive(Debug)]
+pub(crate) struct Workspace {
+    pub(crate) assembler: Assembler,
+    newton: Newton,
+    pub(crate) cholesky: SparseCholesky,
+    pub(crate) values: Vec<f64>,
+    x: Vec<f64>,
+}
+
+/// The forward simulator of one object: the Hessian pattern is built once,
+/// and a pool of workspaces (symbolic factorisations, buffers) is reused by
+/// every solve, including solves of several frames in parallel.
+#[derive(Debug)]
+pub struct Simulator {
+    object: ElasticObject,
+    options: ForwardOptions,
+    pattern: HessianPattern,
+    pool: Mutex<Vec<Workspace>>,
+}
+
+impl Simulator {
+    /// A simulator of `object`.
+    ///
+    /// # Errors
+    /// [`VeoError::InvalidParameter`] for unusable options.
+    pub fn try_new(object: ElasticObject, options: ForwardOptions) -> Result<Self> {
+        let checks = [
+            ("density", options.density, options.density >= 0.0),
+            ("attraction", options.attraction, options.attraction >= 0.0),
+            (
+                "projection_floor",
+                options.projection_floor,
+                options.projection_floor > 0.0,
+            ),
+            (
+                "relative_tolerance",
+                options.relative_tolerance,
+                options.relative_tolerance >= 0.0,
+            ),
+            (
+                "absolute_tolerance",
+                options.absolute_tolerance,
+                options.absolute_tolerance > 0.0,
+            ),
+        ];
+        for (name, value, ok) in checks {
+            if !(ok && value.is_finite()) {
+                return Err(VeoError::InvalidParameter {
+                    name,
+                    value,
+                    reason: "must be finite and non-negative (floor and absolute tolerance > 0)",
+                });
+            }
+        }
+        if !options.gravity.iter().all(|g| g.is_finite()) {
+            return Err(VeoError::InvalidParameter {
+                name: "gravity",
+                value: options.gravity.norm(),
+                reason: "must be finite",
+            });
+        }
+        let n = object.len();
+        let loads = ResolvedLoads {
+            forces: vec![Vector3::zeros(); n],
+            targets: vec![None; n],
+        };
+        let template = VeoEnergy {
+            object: &object,
+            lame: object.lame(),
+            loads: &loads,
+            attraction: options.attraction,
+            hessian: HessianKind::Exact,
+        };
+        let pattern = HessianPattern::with_removed_dofs(&template, 3 * n, &object.fixed_dofs());
+        Ok(Self {
+            object,
+            options,
+            pattern,
+            pool: Mutex::new(Vec::new()),
+        })
+    }
+
+    /// The object.
+    pub fn object(&self) -> &ElasticObject {
+        &self.object
+    }
+
+    /// The options.
+    pub fn options(&self) -> &ForwardOptions {
+        &self.options
+    }
+
+    /// The Hessian pattern (fixed points removed).
+    pub fn pattern(&self) -> &HessianPattern {
+        &self.pattern
+    }
+
+    /// Validates the loads of frame `frame` and resolves them per point.
+    ///
+    /// # Errors
+    /// [`VeoError::FramePointCount`] if there is not one force per point,
+    /// [`VeoError::NonFiniteFrameValue`] for a non-finite force or target,
+    /// [`VeoError::UnknownPoint`] for a target index out of range.
+    pub fn resolve_loads(&self, loads: &Loads<'_>, frame: usize) -> Result<ResolvedLoads> {
+        let n = self.object.len();
+        if loads.forces.len() != n {
+            return Err(VeoError::FramePointCount {
+                frame,
+                what: "forces",
+                len: loads.forces.len(),
+                expected: n,
+            });
+        }
+        if let Some(point) = loads.forces.iter().position(|f| !is_finite(f)) {
+            return Err(VeoError::NonFiniteFrameValue {
+                frame,
+                point,
+                what: "force",
+            });
+        }
+        let g = self.options.gravity * self.options.density;
+        let forces = loads
+            .forces
+            .iter()
+            .zip(self.object.volumes())
+            .map(|(f, &v)| f + g * v)
+            .collect();
+        let mut targets = vec![None; n];
+        for &(point, target) in loads.targets {
+            if point >= n {
+                return Err(VeoError::UnknownPoint {
+                    frame,
+                    point,
+                    num_points: n,
+                    what: "target",
+                });
+            }
+            if !is_finite(&target) {
+                return Err(VeoError::NonFiniteFrameValue {
+                    frame,
+                    point,
+                    what: "target",
+                });
+            }
+            targets[point] = Some(target);
+        }
+        Ok(ResolvedLoads { forces, targets })
+    }
+
+    /// The energy of frame loads with Lamé parameters `lame`.
+    pub fn energy<'a>(
+        &'a self,
+        lame: &'a LameField,
+        loads: &'a ResolvedLoads,
+        hessian: HessianKind,
+    ) -> VeoEnergy<'a> {
+        VeoEnergy {
+            object: &self.object,
+            lame,
+            loads,
+            attraction: self.options.attraction,
+            hessian,
+        }
+    }
+
+    /// Solves frame `frame` for its equilibrium, starting from `positions`
+    /// (a warm start, e.g. the previous frame's solution or P₀) and leaving
+    /// the solution there. Fixed points are reset to their rest positions.
+    ///
+    /// # Errors
+    /// - [`VeoError::FieldLength`] if `lame` does not match the object;
+    /// - [`VeoError::FramePointCount`] / [`VeoError::NonFiniteFrameValue`]
+    ///   for unusable warm-start positions;
+    /// - load errors of [`resolve_loads`](Self::resolve_loads);
+    /// - [`VeoError::ForwardFailed`] if Newton's method fails or does not
+    ///   converge within [`ForwardOptions::max_iterations`].
+    pub fn solve(
+        &self,
+        lame: &LameField,
+        loads: &Loads<'_>,
+        frame: usize,
+        positions: &mut [Vector3<f64>],
+    ) -> Result<ForwardReport> {
+        let resolved = self.resolve_loads(loads, frame)?;
+        self.solve_resolved(lame, &resolved, frame, positions)
+    }
+
+    /// [`solve`](Self::solve) with loads already resolved.
+    ///
+    /// # Errors
+    /// As [`solve`](Self::solve), load errors excepted.
+    pub fn solve_resolved(
+        &self,
+        lame: &LameField,
+        loads: &ResolvedLoads,
+        frame: usize,
+        positions: &mut [Vector3<f64>],
+    ) -> Result<ForwardReport> {
+        self.check_state(lame, frame, positions)?;
+        let mut ws = self.take_workspace()?;
+        let result = self.newton_solve(&mut ws, lame, loads, frame, positions, None);
+        self.return_workspace(ws);
+        result.map(|(report, _)| report)
+    }
+
+    pub(crate) fn check_state(
+        &self,
+        lame: &LameField,
+        frame: usize,
+        positions: &[Vector3<f64>],
+    ) -> Result<()> {
+        let n = self.object.len();
+        if lame.len() != n {
+            return Err(VeoError::FieldLength {
+                name: "lame",
+                len: lame.len(),
+                expected: n,
+            });
+        }
+        if positions.len() != n {
+            return Err(VeoError::FramePointCount {
+                frame,
+                what: "warm-start positions",
+                len: positions.len(),
+                expected: n,
+            });
+        }
+        if let Some(point) = positions.iter().position(|p| !is_finite(p)) {
+            return Err(VeoError::NonFiniteFrameValue {
+                frame,
+                point,
+                what: "position",
+            });
+        }
+        Ok(())
+    }
+
+    pub(crate) fn newton_solve(
+        &self,
+        ws: &mut Workspace,
+        lame: &LameField,
+        loads: &ResolvedLoads,
+        frame: usize,
+        positions: &mut [Vector3<f64>],
+        iterates: Option<&mut Vec<Vec<f64>>>,
+    ) -> Result<(ForwardReport, Vec<f64>)> {
+        let rest = self.object.rest_positions();
+        for (i, fixed) in self.object.fixed().iter().enumerate() {
+            if *fixed {
+                positions[i] = rest[i];
+            }
+        }
+        flatten_into(positions, &mut ws.x);
+        let scale = self.load_scale(loads, positions);
+        let newton_options = NewtonOptions {
+            max_iterations: self.options.max_iterations,
+            gradient_tolerance: self.options.absolute_tolerance,
+            relative_gradient_tolerance: self.options.relative_tolerance,
+            gradient_scale: scale,
+            ..NewtonOptions::default()
+        };
+        let energy = self.energy(
+            lame,
+            loads,
+            HessianKind::Projected {
+                floor: self.options.projection_floor,
+            },
+        );
+        let mut objective = FrameObjective {
+            energy,
+            assembler: &mut ws.assembler,
+            iterates,
+        };
+        let outcome = ws
+            .newton
+            .minimize(&mut objective, &mut ws.x, &newton_options);
+        unflatten(&ws.x, positions);
+        let report = outcome.map_err(|source| VeoError::ForwardFailed { frame, source })?;
+        let step_lengths = report.history.iter().map(|r| r.step_length).collect();
+        let forward = ForwardReport {
+            iterations: report.iterations,
+            energy: report.energy,
+            gradient_norm: report.gradient_norm,
+            tolerance: newton_options.gradient_threshold(),
+            shifts_used: report.shifts_used,
+            stopped_on_step: report.converged == Convergence::StepSize,
+        };
+        Ok((forward, step_lengths))
+    }
+
+    /// ‖f‖ over the free DOFs plus the attraction force at `positions`.
+    fn load_scale(&self, loads: &ResolvedLoads, positions: &[Vector3<f64>]) -> f64 {
+        let fixed = self.object.fixed();
+        let mut sum = 0.0;
+        for i in 0..positions.len() {
+            if fixed[i] {
+                continue;
+            }
+            let mut f = loads.forces[i];
+            if let Some(t) = loads.targets[i] {
+                f += (t - positions[i]) * (2.0 * self.options.attraction);
+            }
+            sum += f.norm_squared();
+        }
+        sum.sqrt()
+    }
+
+    pub(crate) fn take_workspace(&self) -> Result<Workspace> {
+        if let Some(ws) = self.pool.lock().expect("workspace pool").pop() {
+            return Ok(ws);
+        }
+        Ok(Workspace {
+            assembler: Assembler::new(self.pattern.clone()),
+            newton: Newton::new(&self.pattern)?,
+            cholesky: SparseCholesky::from_pattern(&self.pattern)?,
+            values: self.pattern.new_values(),
+            x: vec![0.0; 3 * self.object.len()],
+        })
+    }
+
+    pub(crate) fn return_workspace(&self, ws: Workspace) {
+        self.pool.lock().expect("workspace pool").push(ws);
+    }
+}
+
+/// An energy assembled with a borrowed [`Assembler`].
+struct FrameObjective<'a, 'e> {
+    energy: VeoEnergy<'e>,
+    assembler: &'a mut Assembler,
+    /// When set, every point where a Hessian is assembled (each Newton
+    /// iterate but the last) is appended.
+    iterates: Option<&'a mut Vec<Vec<f64>>>,
+}
+
+impl Objective for FrameObjective<'_, '_> {
+    fn pattern(&self) -> &HessianPattern {
+        self.assembler.pattern()
+    }
+
+    fn value(&mut self, x: &[f64]) -> f64 {
+        self.assembler.value(&self.energy, x)
+    }
+
+    fn gradient_into(&mut self, x: &[f64], grad: &mut [f64]) {
+        self.assembler.gradient_into(&self.energy, x, grad);
+    }
+
+    fn hessian_into(&mut self, x: &[f64], values: &mut [f64]) {
+        if let Some(iterates) = self.iterates.as_deref_mut() {
+            iterates.push(x.to_vec());
+        }
+        self.assembler.hessian_into(
+            &self.energy,
+            x,
+            geom_common::assembly::PsdProjection::None,
+            values,
+        );
+    }
+}
+
+fn is_finite(v: &Vector3<f64>) -> bool {
+    v.iter().all(|c| c.is_finite())
+}
+
+/// Positions as a flat DOF vector (point `i` at `3i..3i+3`).
+pub fn flatten(positions: &[Vector3<f64>]) -> Vec<f64> {
+    let mut x = Vec::with_capacity(3 * positions.len());
+    flatten_into(positions, &mut x);
+    x
+}
+
+pub(crate) fn flatten_into(positions: &[Vector3<f64>], x: &mut Vec<f64>) {
+    x.clear();
+    x.extend(positions.iter().flat_map(|p| [p.x, p.y, p.z]));
+}
+
+/// A flat DOF vector back into positions.
+pub fn unflatten(x: &[f64], positions: &mut [Vector3<f64>]) {
+    for (p, c) in positions.iter_mut().zip(x.chunks_exact(3)) {
+        *p = Vector3::new(c[0], c[1], c[2]);
+    }
+}

@@ -1,0 +1,738 @@
+//! Learning the Lamé field from observed frames (thesis eq. 4.8–4.11).
+//!
+//! The loss of frame t is $L_t = \sum_{i\in\partial\Omega}
+//! \|y_{t,i} - x^*_{t,i}\|^2$ (eq. 4.8) over the surface points, with
+//! $y_t$ the forward equilibrium; training minimises $\sum_{t\in T} L_t$
+//! (eq. 4.9), plus an optional smoothness term, with Adam over
+//! $\theta = (\log\mu, \log\lambda)$ per parameter group.
+//!
+//! ## Gradients
+//! - [`GradientMethod::Adjoint`]: at an equilibrium $\nabla_y E(y,\theta) = 0$,
+//!   so $dy/d\theta = -H^{-1}\,\partial\nabla_y E/\partial\theta$ and
+//!   $dL/d\theta = -a^\top \partial\nabla_y E/\partial\theta$ with
+//!   $H a = \partial L/\partial y$ (one solve per frame). $H$ is the
+//!   **exact** Hessian at the converged state, which is the derivative the
+//!   implicit function theorem asks for; it is positive definite at a strict
+//!   local minimum of a constrained object. Only when its Cholesky
+//!   factorisation fails (an equilibrium that is not a strict minimum) is
+//!   the projected Newton Hessian used instead; such frames are counted in
+//!   [`LossGradient::projected_adjoints`], since their gradient is then an
+//!   approximation.
+//! - [`GradientMethod::Unrolled`]: the thesis' approximate derivative of the
+//!   Newton iterates (eq. 4.11 with the higher-order terms dropped), in
+//!   reverse mode: with Newton steps $s_k = y_k - y_{k-1} = \alpha_k\delta_k$,
+//!   $dL/d\theta \approx -\sum_k a_k^\top(\alpha_k\,\partial g/\partial\theta +
+//!   \partial H/\partial\theta\, s_k)$ at $y_{k-1}$, with
+//!   $H_{k-1} a_k = \partial L/\partial y_K$ (the projected Hessian Newton
+//!   used). The start $y_0$ is taken independent of θ, so each frame starts
+//!   from P₀: a warm start from the previous epoch would leave almost no
+//!   steps to differentiate.
+//!
+//! Both need only per-neighbourhood contractions: since ∂F/∂y is constant,
+//! $a^\top\partial\nabla E/\partial\mu_i = V_i\,
+//! \partial P/\partial\mu(F_i) : F_i(a)$ where $F_i(a)$ is the MLS
+//! "deformation gradient" of the vector field a.
+//!
+//! Frames are solved in parallel (rayon); each keeps its own warm start
+//! across epochs (adjoint method). Sums run in frame order, so results do
+//! not depend on the number of threads beyond the solver's round-off.
+
+use std::sync::Mutex;
+use std::time::Instant;
+
+use nalgebra::{Matrix3, SVector, Vector3};
+use rayon::prelude::*;
+
+use crate::error::{Result, VeoError};
+use crate::forward::{HessianKind, Loads, ResolvedLoads, Simulator, Workspace, flatten, unflatten};
+use crate::material::LameField;
+use crate::neo_hookean;
+
+/// How the loss gradient is computed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum GradientMethod {
+    /// Adjoint at the equilibrium (exact).
+    #[default]
+    Adjoint,
+    /// Unrolled Newton iterates, higher-order terms dropped (thesis eq. 4.11).
+    Unrolled,
+}
+
+/// Which points share parameters.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub enum Grouping {
+    /// One (μ, λ) per point.
+    #[default]
+    PerPoint,
+    /// One (μ, λ) for the whole object (the homogeneous baseline).
+    Homogeneous,
+    /// One (μ, λ) per label; `labels[i]` is point i's group.
+    Labels(Vec<usize>),
+}
+
+/// Options of [`Learner::learn`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct LearningOptions {
+    /// Adam iterations (each one pass over all training frames).
+    pub epochs: usize,
+    /// Adam step size in log-parameter space.
+    pub learning_rate: f64,
+    /// Factor applied to the step size after every epoch (1: constant). A
+    /// constant Adam step keeps oscillating at its own size around the
+    /// optimum; a decay lets it settle.
+    pub learning_rate_decay: f64,
+    /// Adam β₁.
+    pub beta1: f64,
+    /// Adam β₂.
+    pub beta2: f64,
+    /// Adam ε, relative to the root-mean-square gradient.
+    pub epsilon: f64,
+    /// Bounds `[min, max]` of μ.
+    pub mu_bounds: [f64; 2],
+    /// Bounds `[min, max]` of λ.
+    pub lambda_bounds: [f64; 2],
+    /// Weight β of the smoothness term
+    /// $\beta\sum_i\sum_{j\in\mathcal N_i}\|\theta_i - \theta_j\|^2$ over
+    /// per-point log parameters (0: none).
+    pub smoothness: f64,
+    /// Parameter groups.
+    pub grouping: Grouping,
+    /// Gradient method.
+    pub gradient: GradientMethod,
+    /// Stop when the loss falls below this value.
+    pub loss_tolerance: f64,
+}
+
+impl Default for LearningOptions {
+    /// 100 epochs, step 0.05 without decay, β = (0.9, 0.999), ε = 10⁻⁸, wide bounds, no
+    /// smoothness, per-point parameters, adjoint gradients.
+    fn default() -> Self {
+        Self {
+            epochs: 100,
+            learning_rate: 0.05,
+            learning_rate_decay: 1.0,
+            beta1: 0.9,
+            beta2: 0.999,
+            epsilon: 1e-8,
+            mu_bounds: [1e-12, 1e12],
+            lambda_bounds: [1e-12, 1e12],
+            smoothness: 0.0,
+            grouping: Grouping::PerPoint,
+            gradient: GradientMethod::Adjoint,
+            loss_tolerance: 0.0,
+        }
+    }
+}
+
+/// One observed frame: its loads and the observed positions $x^*_t$ of all
+/// points (only surface points enter the loss).
+#[derive(Debug, Clone, Copy)]
+pub struct Observation<'a> {
+    /// Frame index (for errors).
+    pub frame: usize,
+    /// Observed positions, one per reference point.
+    pub observed: &'a [Vector3<f64>],
+    /// Applied forces and attraction targets.
+    pub loads: Loads<'a>,
+}
+
+/// Loss and its gradient with respect to per-point μ and λ.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LossGradient {
+    /// $\sum_t L_t$ (without the smoothness term).
+    pub loss: f64,
+    /// $L_t$ per frame, in frame order.
+    pub frame_losses: Vec<f64>,
+    /// dL/dμᵢ.
+    pub d_mu: Vec<f64>,
+    /// dL/dλᵢ.
+    pub d_lambda: Vec<f64>,
+    /// Frames whose adjoint used the projected Hessian (exact one not
+    /// positive definite).
+    pub projected_adjoints: usize,
+    /// Newton iterations summed over frames.
+    pub newton_iterations: usize,
+}
+
+/// The outcome of [`Learner::learn`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct LearningReport {
+    /// The learned field.
+    pub lame: LameField,
+    /// Training loss (with smoothness term) per epoch, before each step, and
+    /// after the last step.
+    pub loss_history: Vec<f64>,
+    /// Epochs done.
+    pub epochs: usize,
+    /// Wall time in seconds.
+    pub wall_seconds: f64,
+}
+
+struct TrainingFrame<'a> {
+    observation: Observation<'a>,
+    loads: ResolvedLoads,
+    warm: Mutex<Vec<Vector3<f64>>>,
+}
+
+/// Evaluates the training loss and its gradient, and runs Adam.
+pub struct Learner<'s> {
+    simulator: &'s Simulator,
+    frames: Vec<TrainingFrame<'s>>,
+}
+
+impl<'s> Learner<'s> {
+    /// A learner on `observations`, validated against the simulator's object.
+    ///
+    /// # Errors
+    /// [`VeoError::NoTrainingFrames`] for an empty list;
+    /// [`VeoError::FramePointCount`] / [`VeoError::NonFiniteFrameValue`] for
+    /// observed positions of the wrong length or not finite; the load
+    /// errors of [`Simulator::resolve_loads`].
+    pub fn try_new(simulator: &'s Simulator, observations: &[Observation<'s>]) -> Result<Self> {
+        if observations.is_empty() {
+            return Err(VeoError::NoTrainingFrames);
+        }
+        let n = simulator.object().len();
+        let mut frames = Vec::with_capacity(observations.len());
+        for obs in observations {
+            if obs.observed.len() != n {
+                return Err(VeoError::FramePointCount {
+                    frame: obs.frame,
+                    what: "positions",
+                    len: obs.observed.len(),
+                    expected: n,
+                });
+            }
+            if let Some(point) = obs
+                .observed
+                .iter()
+                .position(|p| !p.iter().all(|c| c.is_finite()))
+            {
+                return Err(VeoError::NonFiniteFrameValue {
+                    frame: obs.frame,
+                    point,
+                    what: "position",
+                });
+            }
+            frames.push(TrainingFrame {
+                observation: *obs,
+                loads: simulator.resolve_loads(&obs.loads, obs.frame)?,
+                warm: Mutex::new(simulator.object().rest_positions().to_vec()),
+            });
+        }
+        Ok(Self { simulator, frames })
+    }
+
+    /// Number of training frames.
+    pub fn len(&self) -> usize {
+        self.frames.len()
+    }
+
+    /// Whether there are no frames (never, after construction).
+    pub fn is_empty(&self) -> bool {
+        self.frames.is_empty()
+    }
+
+    /// The loss $\sum_t L_t$ at `lame` (forward solves only).
+    ///
+    /// # Errors
+    /// As [`Simulator::solve`].
+    pub fn loss(&self, lame: &LameField) -> Result<f64> {
+        let losses: Vec<Result<f64>> = self
+            .frames
+            .par_iter()
+            .map(|f| {
+                let mut y = f.warm.lock().expect("warm start").clone();
+                self.simulator
+                    .solve_resolved(lame, &f.loads, f.observation.frame, &mut y)?;
+                let loss = self.frame_loss(f, &y);
+                *f.warm.lock().expect("warm start") = y;
+                Ok(loss)
+            })
+            .collect();
+        losses.into_iter().sum()
+    }
+
+    /// The loss and its gradient with respect to per-point μ and λ, by
+    /// `method`.
+    ///
+    /// # Errors
+    /// As [`Simulator::solve`]; [`VeoError::AdjointFailed`] if neither the
+    /// exact nor the projected Hessian could be factored.
+    pub fn loss_gradient(&self, lame: &LameField, method: GradientMethod) -> Result<LossGradient> {
+        self.simulator
+            .check_state(lame, 0, self.simulator.object().rest_positions())?;
+        let results: Vec<Result<FrameGradient>> = self
+            .frames
+            .par_iter()
+            .map(|f| {
+                let mut ws = self.simulator.take_workspace()?;
+                let result = match method {
+                    GradientMethod::Adjoint => self.adjoint_frame(&mut ws, lame, f),
+                    GradientMethod::Unrolled => self.unrolled_frame(&mut ws, lame, f),
+                };
+                self.simulator.return_workspace(ws);
+                result
+            })
+            .collect();
+        let n = self.simulator.object().len();
+        let mut total = LossGradient {
+            loss: 0.0,
+            frame_losses: Vec::with_capacity(self.frames.len()),
+            d_mu: vec![0.0; n],
+            d_lambda: vec![0.0; n],
+            projected_adjoints: 0,
+            newton_iterations: 0,
+        };
+        for r in results {
+            let r = r?;
+            total.loss += r.loss;
+            total.frame_losses.push(r.loss);
+            for i in 0..n {
+                total.d_mu[i] += r.d_mu[i];
+                total.d_lambda[i] += r.d_lambda[i];
+            }
+            total.projected_adjoints += usize::from(r.projected);
+            total.newton_iterations += r.iterations;
+        }
+        Ok(total)
+    }
+
+    /// Minimises the loss with Adam from `initial` (thesis eq. 4.9).
+    ///
+    /// # Errors
+    /// [`VeoError::InvalidParameter`] for unusable options or labels of the
+    /// wrong length; the errors of [`loss_gradient`](Self::loss_gradient).
+    pub fn learn(&self, initial: &LameField, options: &LearningOptions) -> Result<LearningReport> {
+        let start = Instant::now();
+        let n = self.simulator.object().len();
+        let groups = ParameterGroups::new(&options.grouping, n)?;
+        check_options(options)?;
+        let bounds = [
+            [options.mu_bounds[0].ln(), options.mu_bounds[1].ln()],
+            [options.lambda_bounds[0].ln(), options.lambda_bounds[1].ln()],
+        ];
+        let mut theta = groups.initial(initial);
+        for (k, t) in theta.iter_mut().enumerate() {
+            *t = t.clamp(bounds[k % 2][0], bounds[k % 2][1]);
+        }
+        let mut adam = Adam::new(theta.len());
+        let mut loss_history = Vec::with_capacity(options.epochs + 1);
+        let mut epochs = 0;
+        let mut rate = options.learning_rate;
+        loop {
+            let lame = groups.field(&theta)?;
+            let gradient = self.loss_gradient(&lame, options.gradient)?;
+            let mut d_theta = groups.chain(&lame, &gradient);
+            let smooth =
+                groups.add_smoothness(self.simulator, &lame, options.smoothness, &mut d_theta);
+            let loss = gradient.loss + smooth;
+            loss_history.push(loss);
+            if epochs == options.epochs || loss <= options.loss_tolerance {
+                return Ok(LearningReport {
+                    lame,
+                    loss_history,
+                    epochs,
+                    wall_seconds: start.elapsed().as_secs_f64(),
+                });
+            }
+            adam.step(&mut theta, &d_theta, options, rate);
+            rate *= options.learning_rate_decay;
+            for (k, t) in theta.iter_mut().enumerate() {
+                *t = t.clamp(bounds[k % 2][0], bounds[k % 2][1]);
+            }
+            epochs += 1;
+        }
+    }
+
+    fn frame_loss(&self, f: &TrainingFrame<'_>, y: &[Vector3<f64>]) -> f64 {
+        let surface = self.simulator.object().surface();
+        y.iter()
+            .zip(f.observation.observed)
+            .zip(surface)
+            .filter(|(_, s)| **s)
+            .map(|((y, x), _)| (y - x).norm_squared())
+            .sum()
+    }
+
+    /// ∂L_t/∂y over the free DOFs.
+    fn loss_gradient_free(&self, f: &TrainingFrame<'_>, y: &[Vector3<f64>]) -> Vec<f64> {
+        let surface = self.simulator.object().surface();
+        let full: Vec<f64> = y
+            .iter()
+            .zip(f.observation.observed)
+            .zip(surface)
+            .flat_map(|((y, x), &s)| {
+                let r = if s { (y - x) * 2.0 } else { Vector3::zeros() };
+                [r.x, r.y, r.z]
+            })
+            .collect();
+        let pattern = self.simulator.pattern();
+        let mut free = vec![0.0; pattern.num_free()];
+        pattern.gather_free(&full, &mut free);
+        free
+    }
+
+    fn adjoint_frame(
+        &self,
+        ws: &mut Workspace,
+        lame: &LameField,
+        f: &TrainingFrame<'_>,
+    ) -> Result<FrameGradient> {
+        let frame = f.observation.frame;
+        let mut y = f.warm.lock().expect("warm start").clone();
+        let (report, _) = self
+            .simulator
+            .newton_solve(ws, lame, &f.loads, frame, &mut y, None)?;
+        *f.warm.lock().expect("warm start") = y.clone();
+        let loss = self.frame_loss(f, &y);
+        let mut rhs = self.loss_gradient_free(f, &y);
+        let x = flatten(&y);
+        let projected = self.factor_hessian(ws, lame, &f.loads, frame, &x)?;
+        ws.cholesky.solve_in_place(&mut rhs);
+        let a = self.scatter_positions(&rhs);
+        let (d_mu, d_lambda) = mixed_contractions(self.simulator, &y, &a, None);
+        Ok(FrameGradient {
+            loss,
+            d_mu: d_mu.into_iter().map(|v| -v).collect(),
+            d_lambda: d_lambda.into_iter().map(|v| -v).collect(),
+            projected,
+            iterations: report.iterations,
+        })
+    }
+
+    fn unrolled_frame(
+        &self,
+        ws: &mut Workspace,
+        lame: &LameField,
+        f: &TrainingFrame<'_>,
+    ) -> Result<FrameGradient> {
+        let frame = f.observation.frame;
+        let object = self.simulator.object();
+        let mut y = object.rest_positions().to_vec();
+        let mut iterates = Vec::new();
+        let (report, steps) =
+            self.simulator
+                .newton_solve(ws, lame, &f.loads, frame, &mut y, Some(&mut iterates))?;
+        let loss = self.frame_loss(f, &y);
+        let rhs = self.loss_gradient_free(f, &y);
+        let n = object.len();
+        let (mut d_mu, mut d_lambda) = (vec![0.0; n], vec![0.0; n]);
+        let floor = self.simulator.options().projection_floor;
+        let final_x = flatten(&y);
+        for (k, x_prev) in iterates.iter().enumerate() {
+            let x_next = iterates.get(k + 1).unwrap_or(&final_x);
+            let alpha = steps[k];
+            let mut a = rhs.clone();
+            let loads = &f.loads;
+            let energy = self
+                .simulator
+                .energy(lame, loads, HessianKind::Projected { floor });
+            ws.assembler.hessian_into(
+                &energy,
+                x_prev,
+                geom_common::assembly::PsdProjection::None,
+                &mut ws.values,
+            );
+            ws.cholesky
+                .factor(&ws.values)
+                .map_err(|source| VeoError::AdjointFailed { frame, source })?;
+            ws.cholesky.solve_in_place(&mut a);
+            let a = self.scatter_positions(&a);
+            let mut y_prev = vec![Vector3::zeros(); n];
+            unflatten(x_prev, &mut y_prev);
+            let step: Vec<Vector3<f64>> = x_next
+                .chunks_exact(3)
+                .zip(&y_prev)
+                .map(|(c, p)| Vector3::new(c[0], c[1], c[2]) - p)
+                .collect();
+            let (gm, gl) = mixed_contractions(self.simulator, &y_prev, &a, Some((&step, alpha)));
+            for i in 0..n {
+                d_mu[i] -= gm[i];
+                d_lambda[i] -= gl[i];
+            }
+        }
+        Ok(FrameGradient {
+            loss,
+            d_mu,
+            d_lambda,
+            projected: false,
+            iterations: report.iterations,
+        })
+    }
+
+    /// Factors the exact Hessian at `x` into `ws.cholesky`, or the
+    /// projected one if the exact one is not positive definite; returns
+    /// whether the projected one was used.
+    fn factor_hessian(
+        &self,
+        ws: &mut Workspace,
+        lame: &LameField,
+        loads: &ResolvedLoads,
+        frame: usize,
+        x: &[f64],
+    ) -> Result<bool> {
+        let floor = self.simulator.options().projection_floor;
+        for (kind, projected) in [
+            (HessianKind::Exact, false),
+            (HessianKind::Projected { floor }, true),
+        ] {
+            let energy = self.simulator.energy(lame, loads, kind);
+            ws.assembler.hessian_into(
+                &energy,
+                x,
+                geom_common::assembly::PsdProjection::None,
+                &mut ws.values,
+            );
+            match ws.cholesky.factor(&ws.values) {
+                Ok(()) => return Ok(projected),
+                Err(source) if projected => {
+                    return Err(VeoError::AdjointFailed { frame, source });
+                }
+                Err(_) => {}
+            }
+        }
+        unreachable!("the loop returns on its second pass")
+    }
+
+    fn scatter_positions(&self, free: &[f64]) -> Vec<Vector3<f64>> {
+        let pattern = self.simulator.pattern();
+        let mut full = vec![0.0; pattern.num_dofs()];
+        pattern.scatter_free(free, &mut full);
+        let mut a = vec![Vector3::zeros(); full.len() / 3];
+        unflatten(&full, &mut a);
+        a
+    }
+}
+
+/// Per point i, $a^\top\,\partial(\nabla_y E)/\partial\mu_i$ and
+/// $a^\top\,\partial(\nabla_y E)/\partial\lambda_i$ at positions `y`
+/// ($= V_i\,\partial P/\partial(\mu,\lambda)(F_i) : F_i(a)$, the mixed
+/// derivative ∂²E/∂y∂θ applied to a). With `step = Some((s, α))` the first
+/// part is scaled by α and $a^\top(\partial H/\partial\theta_i)s$ is added
+/// (the unrolled derivative).
+#[allow(non_snake_case)]
+pub fn mixed_contractions(
+    simulator: &Simulator,
+    y: &[Vector3<f64>],
+    a: &[Vector3<f64>],
+    step: Option<(&[Vector3<f64>], f64)>,
+) -> (Vec<f64>, Vec<f64>) {
+    let object = simulator.object();
+    let stencils = object.stencils();
+    let volumes = object.volumes();
+    let per_point: Vec<[f64; 2]> = (0..object.len())
+        .into_par_iter()
+        .map(|i| {
+            let F = stencils.deformation_gradient(i, y);
+            let Fa = stencils.deformation_gradient(i, a);
+            let [dp_mu, dp_lambda] = neo_hookean::stress_parameter_derivatives(&F);
+            let scale = step.map_or(1.0, |(_, alpha)| alpha);
+            let mut out = [
+                scale * dp_mu.dot(&Fa) * volumes[i],
+                scale * dp_lambda.dot(&Fa) * volumes[i],
+            ];
+            if let Some((s, _)) = step {
+                let Fs: Matrix3<f64> = stencils.deformation_gradient(i, s);
+                let va = SVector::<f64, 9>::from_column_slice(Fa.as_slice());
+                let vs = SVector::<f64, 9>::from_column_slice(Fs.as_slice());
+                let [pa, pb] = neo_hookean::stiffness_parts(&F);
+                out[0] += volumes[i] * va.dot(&(pa * vs));
+                out[1] += volumes[i] * va.dot(&(pb * vs));
+            }
+            out
+        })
+        .collect();
+    per_point.into_iter().map(|[m, l]| (m, l)).unzip()
+}
+
+struct FrameGradient {
+    loss: f64,
+    d_mu: Vec<f64>,
+    d_lambda: Vec<f64>,
+    projected: bool,
+    iterations: usize,
+}
+
+/// Map from points to parameter groups; θ = (log μ_g, log λ_g) interleaved.
+struct ParameterGroups {
+    of_point: Vec<usize>,
+    count: usize,
+}
+
+impl ParameterGroups {
+    fn new(grouping: &Grouping, n: usize) -> Result<Self> {
+        let of_point = match grouping {
+            Grouping::PerPoint => (0..n).collect(),
+            Grouping::Homogeneous => vec![0; n],
+            Grouping::Labels(labels) => {
+                if labels.len() != n {
+                    return Err(VeoError::FieldLength {
+                        name: "labels",
+                        len: labels.len(),
+                        expected: n,
+                    });
+                }
+                labels.clone()
+            }
+        };
+        let count = of_point.iter().max().map_or(0, |m| m + 1);
+        Ok(Self { of_point, count })
+    }
+
+    /// Group means of log μ and log λ.
+    fn initial(&self, lame: &LameField) -> Vec<f64> {
+        let mut theta = vec![0.0; 2 * self.count];
+        let mut counts = vec![0usize; self.count];
+        for (i, &g) in self.of_point.iter().enumerate() {
+            theta[2 * g] += lame.mu()[i].ln();
+            theta[2 * g + 1] += lame.lambda()[i].ln();
+            counts[g] += 1;
+        }
+        for (g, &c) in counts.iter().enumerate() {
+            let c = c.max(1) as f64;
+            theta[2 * g] /= c;
+            theta[2 * g + 1] /= c;
+        }
+        theta
+    }
+
+    fn field(&self, theta: &[f64]) -> Result<LameField> {
+        let mu = self.of_point.iter().map(|&g| theta[2 * g].exp()).collect();
+        let lambda = self
+            .of_point
+            .iter()
+            .map(|&g| theta[2 * g + 1].exp())
+            .collect();
+        LameField::try_new(mu, lambda)
+    }
+
+    /// dL/dθ_g = Σ_{i∈g} (μᵢ dL/dμᵢ, λᵢ dL/dλᵢ).
+    fn chain(&self, lame: &LameField, gradient: &LossGradient) -> Vec<f64> {
+        let mut d = vec![0.0; 2 * self.count];
+        for (i, &g) in self.of_point.iter().enumerate() {
+            d[2 * g] += lame.mu()[i] * gradient.d_mu[i];
+            d[2 * g + 1] += lame.lambda()[i] * gradient.d_lambda[i];
+        }
+        d
+    }
+
+    /// Adds the gradient of $\beta\sum_i\sum_{j\in\mathcal N_i}
+    /// \|\theta_i - \theta_j\|^2$ (per-point log parameters) and returns
+    /// its value.
+    fn add_smoothness(
+        &self,
+        simulator: &Simulator,
+        lame: &LameField,
+        beta: f64,
+        d_theta: &mut [f64],
+    ) -> f64 {
+        if beta == 0.0 {
+            return 0.0;
+        }
+        let object = simulator.object();
+        let logs = |i: usize| [lame.mu()[i].ln(), lame.lambda()[i].ln()];
+        let mut value = 0.0;
+        for i in 0..object.len() {
+            let ti = logs(i);
+            for &j in object.neighbours(i) {
+                let tj = logs(j);
+                for c in 0..2 {
+                    let diff = ti[c] - tj[c];
+                    value += beta * diff * diff;
+                    d_theta[2 * self.of_point[i] + c] += 2.0 * beta * diff;
+                    d_theta[2 * self.of_point[j] + c] -= 2.0 * beta * diff;
+                }
+            }
+        }
+        value
+    }
+}
+
+/// Adam (Kingma & Ba 2015) state.
+struct Adam {
+    m: Vec<f64>,
+    v: Vec<f64>,
+    t: i32,
+}
+
+impl Adam {
+    fn new(n: usize) -> Self {
+        Self {
+            m: vec![0.0; n],
+            v: vec![0.0; n],
+            t: 0,
+        }
+    }
+
+    fn step(&mut self, theta: &mut [f64], grad: &[f64], options: &LearningOptions, rate: f64) {
+        self.t += 1;
+        let (b1, b2) = (options.beta1, options.beta2);
+        let rms = (grad.iter().map(|g| g * g).sum::<f64>() / grad.len().max(1) as f64).sqrt();
+        let eps = options.epsilon * rms.max(f64::MIN_POSITIVE);
+        for ((t, &g), (m, v)) in theta
+            .iter_mut()
+            .zip(grad)
+            .zip(self.m.iter_mut().zip(self.v.iter_mut()))
+        {
+            *m = b1 * *m + (1.0 - b1) * g;
+            *v = b2 * *v + (1.0 - b2) * g * g;
+            let m_hat = *m / (1.0 - b1.powi(self.t));
+            let v_hat = *v / (1.0 - b2.powi(self.t));
+            *t -= rate * m_hat / (v_hat.sqrt() + eps);
+        }
+    }
+}
+
+fn check_options(options: &LearningOptions) -> Result<()> {
+    let positive = |name, value: f64| {
+        if value.is_finite() && value > 0.0 {
+            Ok(())
+        } else {
+            Err(VeoError::InvalidParameter {
+                name,
+                value,
+                reason: "must be finite and > 0",
+            })
+        }
+    };
+    positive("learning_rate", options.learning_rate)?;
+    positive("epsilon", options.epsilon)?;
+    if !(options.learning_rate_decay > 0.0 && options.learning_rate_decay <= 1.0) {
+        return Err(VeoError::InvalidParameter {
+            name: "learning_rate_decay",
+            value: options.learning_rate_decay,
+            reason: "must lie in (0, 1]",
+        });
+    }
+    for (name, value) in [("beta1", options.beta1), ("beta2", options.beta2)] {
+        if !(0.0..1.0).contains(&value) {
+            return Err(VeoError::InvalidParameter {
+                name,
+                value,
+                reason: "must lie in [0, 1)",
+            });
+        }
+    }
+    for (name, [lo, hi]) in [
+        ("mu_bounds", options.mu_bounds),
+        ("lambda_bounds", options.lambda_bounds),
+    ] {
+        positive(name, lo)?;
+        if !(hi.is_finite() && hi >= lo) {
+            return Err(VeoError::InvalidParameter {
+                name,
+                value: hi,
+                reason: "upper bound must be finite and ≥ the lower bound",
+            });
+        }
+    }
+    if !(options.smoothness.is_finite() && options.smoothness >= 0.0) {
+        return Err(VeoError::InvalidParameter {
+            name: "smoothness",
+            value: options.smoothness,
+            reason: "must be finite and ≥ 0",
+        });
+    }
+    Ok(())
+}

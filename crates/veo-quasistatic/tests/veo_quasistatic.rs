@@ -1,0 +1,3 @@
+//! Integration tests of `veo-quasistatic`.
+
+mod veo_quasistatic_tests;

@@ -1,0 +1,186 @@
+//! Forward equilibrium solves.
+
+use geom_common::assembly::assemble_gradient;
+use nalgebra::Vector3;
+use veo_quasistatic::forward::flatten;
+use veo_quasistatic::{ForwardOptions, HessianKind, Loads, Simulator};
+
+use super::{clamped_block, end_forces, tight};
+
+#[test]
+fn equilibrium_balances_the_load_and_warm_starts_save_iterations() {
+    let sim = Simulator::try_new(clamped_block(8, 3, 3, 1), tight()).unwrap();
+    let lame = sim.object().lame().clone();
+    let forces = end_forces(&sim, 0.0, -0.02);
+    let loads = Loads {
+        forces: &forces,
+        targets: &[],
+    };
+    let mut y = sim.object().rest_positions().to_vec();
+    let cold = sim.solve(&lame, &loads, 0, &mut y).unwrap();
+    // Converged on the gradient, or stopped by the step test with the
+    // gradient at its rounding floor (≤ 1e-8 of the load ≈ 0.06).
+    assert!(
+        cold.gradient_norm <= cold.tolerance || (cold.stopped_on_step && cold.gradient_norm < 1e-9),
+        "{cold:?}"
+    );
+    // The free end bends down; the clamped points did not move.
+    let rest = sim.object().rest_positions();
+    let tip = (0..rest.len())
+        .max_by(|&a, &b| rest[a].x.total_cmp(&rest[b].x))
+        .unwrap();
+    assert!(
+        y[tip].z - rest[tip].z < -0.05,
+        "tip moved {}",
+        y[tip].z - rest[tip].z
+    );
+    for (i, f) in sim.object().fixed().iter().enumerate() {
+        if *f {
+            assert_eq!(y[i], rest[i]);
+        }
+    }
+    // Gradient of the exact energy vanishes at the solution (free DOFs).
+    let resolved = sim.resolve_loads(&loads, 0).unwrap();
+    let g = assemble_gradient(
+        &sim.energy(&lame, &resolved, HessianKind::Exact),
+        &flatten(&y),
+    );
+    let free: f64 = sim
+        .pattern()
+        .free_dofs()
+        .iter()
+        .map(|&d| g[d] * g[d])
+        .sum::<f64>()
+        .sqrt();
+    assert!(free <= cold.gradient_norm * 1.0001 + 1e-15);
+    // A nearby load from the previous solution converges faster.
+    let forces2 = end_forces(&sim, 0.0, -0.021);
+    let warm = sim
+        .solve(
+            &lame,
+            &Loads {
+                forces: &forces2,
+                targets: &[],
+            },
+            1,
+            &mut y,
+        )
+        .unwrap();
+    assert!(
+        warm.iterations < cold.iterations,
+        "{} vs {}",
+        warm.iterations,
+        cold.iterations
+    );
+}
+
+#[test]
+fn small_loads_respond_linearly_and_gravity_acts_like_a_force() {
+    let sim = Simulator::try_new(clamped_block(6, 3, 3, 2), tight()).unwrap();
+    let lame = sim.object().lame().clone();
+    let tip_displacement = |scale: f64| {
+        let forces = end_forces(&sim, 0.0, -1e-4 * scale);
+        let mut y = sim.object().rest_positions().to_vec();
+        sim.solve(
+            &lame,
+            &Loads {
+                forces: &forces,
+                targets: &[],
+            },
+            0,
+            &mut y,
+        )
+        .unwrap();
+        let r = sim.object().rest_positions();
+        y.iter()
+            .zip(r)
+            .map(|(a, b)| (a - b).norm())
+            .fold(0.0, f64::max)
+    };
+    let (d1, d2) = (tip_displacement(1.0), tip_displacement(2.0));
+    // Geometric non-linearity is O(d) relative: below 1 % at d ≈ 1e-3.
+    assert!(d1 > 1e-5);
+    assert!((d2 / d1 - 2.0).abs() < 2e-2, "ratio {}", d2 / d1);
+
+    // Gravity ρ V g equals applying those forces by hand.
+    let g = Vector3::new(0.0, -9.81, 0.0);
+    let with_gravity = Simulator::try_new(
+        sim.object().clone(),
+        ForwardOptions {
+            gravity: g,
+            density: 1e-3,
+            ..tight()
+        },
+    )
+    .unwrap();
+    let n = sim.object().len();
+    let mut y1 = sim.object().rest_positions().to_vec();
+    with_gravity
+        .solve(
+            &lame,
+            &Loads {
+                forces: &vec![Vector3::zeros(); n],
+                targets: &[],
+            },
+            0,
+            &mut y1,
+        )
+        .unwrap();
+    let by_hand: Vec<Vector3<f64>> = sim
+        .object()
+        .volumes()
+        .iter()
+        .map(|v| g * (1e-3 * v))
+        .collect();
+    let mut y2 = sim.object().rest_positions().to_vec();
+    sim.solve(
+        &lame,
+        &Loads {
+            forces: &by_hand,
+            targets: &[],
+        },
+        0,
+        &mut y2,
+    )
+    .unwrap();
+    let diff = y1
+        .iter()
+        .zip(&y2)
+        .map(|(a, b)| (a - b).norm())
+        .fold(0.0, f64::max);
+    let moved = y1
+        .iter()
+        .zip(sim.object().rest_positions())
+        .map(|(a, b)| (a - b).norm())
+        .fold(0.0, f64::max);
+    // Both solves stop at a gradient of ~1e-10 of the load; the softest
+    // modes turn that into ~1e-6 of the displacement.
+    assert!(moved > 1e-4 && diff < 1e-5 * moved, "{diff} of {moved}");
+}
+
+#[test]
+fn attraction_pulls_attached_points_to_their_targets() {
+    let sim = Simulator::try_new(clamped_block(6, 3, 3, 3), tight()).unwrap();
+    let lame = sim.object().lame().clone();
+    let n = sim.object().len();
+    let tip = n - 1;
+    let target = sim.object().rest_positions()[tip] + Vector3::new(0.0, 0.3, 0.0);
+    let mut y = sim.object().rest_positions().to_vec();
+    sim.solve(
+        &lame,
+        &Loads {
+            forces: &vec![Vector3::zeros(); n],
+            targets: &[(tip, target)],
+        },
+        0,
+        &mut y,
+    )
+    .unwrap();
+    // α = 10⁴ against a stiffness of order μ h = 1: within 1e-3 of the target.
+    assert!(
+        (y[tip] - target).norm() < 1e-3,
+        "{}",
+        (y[tip] - target).norm()
+    );
+    assert!((y[tip] - target).norm() > 0.0);
+}

@@ -1,0 +1,236 @@
+//! Loss gradients (adjoint vs finite differences, unrolled vs adjoint) and
+//! recovery of known Lamé fields from synthetic observations.
+
+use geom_common::testing::random_direction;
+use nalgebra::Vector3;
+use veo_quasistatic::{
+    GradientMethod, Grouping, LameField, Learner, LearningOptions, Loads, Observation, Simulator,
+};
+
+use super::{clamped_block, end_forces, tight};
+
+/// Loads of three frames: bending down, bending and pulling, bending sideways.
+fn frame_forces(sim: &Simulator) -> Vec<Vec<Vector3<f64>>> {
+    let n = sim.object().len();
+    let mut sideways = end_forces(sim, 0.0, 0.0);
+    let rest = sim.object().rest_positions();
+    for (f, p) in sideways.iter_mut().zip(rest) {
+        if p.x > 2.5 && p.x < 4.5 {
+            *f = Vector3::new(0.0, 0.02, 0.0);
+        }
+    }
+    assert_eq!(sideways.len(), n);
+    vec![
+        end_forces(sim, 0.0, -0.02),
+        end_forces(sim, 0.05, -0.01),
+        sideways,
+    ]
+}
+
+/// Equilibria of `truth` under the frame loads, as observations.
+fn observe(
+    sim: &Simulator,
+    truth: &LameField,
+    forces: &[Vec<Vector3<f64>>],
+) -> Vec<Vec<Vector3<f64>>> {
+    forces
+        .iter()
+        .enumerate()
+        .map(|(t, f)| {
+            let mut y = sim.object().rest_positions().to_vec();
+            sim.solve(
+                truth,
+                &Loads {
+                    forces: f,
+                    targets: &[],
+                },
+                t,
+                &mut y,
+            )
+            .unwrap();
+            y
+        })
+        .collect()
+}
+
+fn observations<'a>(
+    forces: &'a [Vec<Vector3<f64>>],
+    observed: &'a [Vec<Vector3<f64>>],
+) -> Vec<Observation<'a>> {
+    forces
+        .iter()
+        .zip(observed)
+        .enumerate()
+        .map(|(frame, (f, y))| Observation {
+            frame,
+            observed: y,
+            loads: Loads {
+                forces: f,
+                targets: &[],
+            },
+        })
+        .collect()
+}
+
+fn field(n: usize, f: impl Fn(usize) -> (f64, f64)) -> LameField {
+    let (mu, lambda) = (0..n).map(f).unzip();
+    LameField::try_new(mu, lambda).unwrap()
+}
+
+#[test]
+fn adjoint_gradient_matches_finite_differences_of_the_loss() {
+    // Forward solves far tighter than the default, so that their error,
+    // divided by 2h, stays below 1e-6 of the loss derivative.
+    let options = veo_quasistatic::ForwardOptions {
+        relative_tolerance: 1e-13,
+        absolute_tolerance: 1e-15,
+        ..tight()
+    };
+    let sim = Simulator::try_new(clamped_block(6, 3, 3, 11), options).unwrap();
+    let n = sim.object().len();
+    let forces = frame_forces(&sim);
+    let truth = field(n, |i| (0.8 + 0.01 * i as f64, 1.2));
+    let observed = observe(&sim, &truth, &forces);
+    let learner = Learner::try_new(&sim, &observations(&forces, &observed)).unwrap();
+    let lame = field(n, |i| (1.0, 1.0 + 0.005 * i as f64));
+    let gradient = learner
+        .loss_gradient(&lame, GradientMethod::Adjoint)
+        .unwrap();
+    assert_eq!(gradient.projected_adjoints, 0);
+    let d = random_direction(2 * n, 3, None);
+    let analytic: f64 = (0..n)
+        .map(|i| gradient.d_mu[i] * d[2 * i] + gradient.d_lambda[i] * d[2 * i + 1])
+        .sum();
+    let at = |s: f64| {
+        let shifted = field(n, |i| {
+            (
+                lame.mu()[i] + s * d[2 * i],
+                lame.lambda()[i] + s * d[2 * i + 1],
+            )
+        });
+        learner.loss(&shifted).unwrap()
+    };
+    let h = 1e-3;
+    let fd = (at(h) - at(-h)) / (2.0 * h);
+    let relative = (fd - analytic).abs() / analytic.abs();
+    assert!(analytic.abs() > 1e-8, "vacuous: {analytic}");
+    // Required accuracy of the adjoint: 1e-4 relative. The O(h²) central
+    // difference error is ~1e-6 relative at h = 1e-3.
+    assert!(
+        relative < 1e-4,
+        "fd {fd} vs adjoint {analytic} (relative {relative:e})"
+    );
+}
+
+#[test]
+fn unrolled_gradient_is_a_descent_direction_close_to_the_adjoint() {
+    let sim = Simulator::try_new(clamped_block(6, 3, 3, 12), tight()).unwrap();
+    let n = sim.object().len();
+    let forces = frame_forces(&sim);
+    let truth = field(n, |i| (if i < n / 2 { 1.0 } else { 0.5 }, 1.0));
+    let observed = observe(&sim, &truth, &forces);
+    let learner = Learner::try_new(&sim, &observations(&forces, &observed)).unwrap();
+    let lame = field(n, |_| (0.8, 0.9));
+    let adjoint = learner
+        .loss_gradient(&lame, GradientMethod::Adjoint)
+        .unwrap();
+    let unrolled = learner
+        .loss_gradient(&lame, GradientMethod::Unrolled)
+        .unwrap();
+    assert!((adjoint.loss - unrolled.loss).abs() < 1e-9 * adjoint.loss);
+    let flat = |g: &veo_quasistatic::LossGradient| -> Vec<f64> {
+        g.d_mu.iter().chain(&g.d_lambda).copied().collect()
+    };
+    let (a, u) = (flat(&adjoint), flat(&unrolled));
+    let dot: f64 = a.iter().zip(&u).map(|(x, y)| x * y).sum();
+    let norm = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+    let cosine = dot / (norm(&a) * norm(&u));
+    // An approximation (higher-order terms dropped): it must point the
+    // same way as the exact gradient, not equal it.
+    assert!(cosine > 0.8, "cosine {cosine}");
+}
+
+#[test]
+fn learning_recovers_a_two_material_field() {
+    let sim = Simulator::try_new(clamped_block(8, 3, 3, 13), tight()).unwrap();
+    let n = sim.object().len();
+    let rest = sim.object().rest_positions();
+    let labels: Vec<usize> = rest.iter().map(|p| usize::from(p.x > 3.5)).collect();
+    // Both materials with ν = 0.3, the initial guess too: the loads pin E
+    // down sharply but ν only weakly (a long, shallow valley in
+    // (log μ, log λ) that Adam follows slowly), and a test must stay short.
+    let lame_of =
+        |young: f64| veo_quasistatic::LameParameters::from_young_poisson(young, 0.3).unwrap();
+    let truth_of = |label: usize| {
+        let p = lame_of(if label == 0 { 2.6 } else { 0.8 });
+        (p.mu, p.lambda)
+    };
+    let truth = field(n, |i| truth_of(labels[i]));
+    let forces = frame_forces(&sim);
+    let observed = observe(&sim, &truth, &forces);
+    let learner = Learner::try_new(&sim, &observations(&forces, &observed)).unwrap();
+    let initial = field(n, |_| (lame_of(1.3).mu, lame_of(1.3).lambda));
+    let options = LearningOptions {
+        epochs: 250,
+        learning_rate: 0.05,
+        learning_rate_decay: 0.99,
+        beta2: 0.99,
+        grouping: Grouping::Labels(labels.clone()),
+        loss_tolerance: 1e-12,
+        ..LearningOptions::default()
+    };
+    let report = learner.learn(&initial, &options).unwrap();
+    let first = report.loss_history[0];
+    let last = *report.loss_history.last().unwrap();
+    assert!(last < 1e-4 * first, "loss {first} -> {last}");
+    for i in [0, n - 1] {
+        let (mu, lambda) = truth_of(labels[i]);
+        let truth = veo_quasistatic::LameParameters { mu, lambda };
+        let got = report.lame.get(i);
+        // 2 % on E, 10 % on ν.
+        assert!(
+            (got.young() - truth.young()).abs() < 2e-2 * truth.young(),
+            "E at {i}: {got:?} vs {truth:?}"
+        );
+        assert!(
+            (got.poisson() - truth.poisson()).abs() < 0.1 * truth.poisson(),
+            "ν at {i}: {got:?} vs {truth:?}"
+        );
+    }
+}
+
+#[test]
+fn homogeneous_fit_matches_homogeneous_truth() {
+    let sim = Simulator::try_new(clamped_block(6, 3, 3, 14), tight()).unwrap();
+    let n = sim.object().len();
+    let truth_lame = veo_quasistatic::LameParameters::from_young_poisson(1.9, 0.3).unwrap();
+    let truth = field(n, |_| (truth_lame.mu, truth_lame.lambda));
+    let forces = frame_forces(&sim);
+    let observed = observe(&sim, &truth, &forces);
+    let learner = Learner::try_new(&sim, &observations(&forces, &observed)).unwrap();
+    let options = LearningOptions {
+        epochs: 250,
+        learning_rate: 0.05,
+        learning_rate_decay: 0.99,
+        beta2: 0.99,
+        grouping: Grouping::Homogeneous,
+        loss_tolerance: 1e-12,
+        ..LearningOptions::default()
+    };
+    let start = veo_quasistatic::LameParameters::from_young_poisson(1.0, 0.3).unwrap();
+    let report = learner
+        .learn(&field(n, |_| (start.mu, start.lambda)), &options)
+        .unwrap();
+    let got = report.lame.get(0);
+    let truth = truth_lame;
+    // E to 1 %, ν (weakly constrained, see the two-material test) to 5 %.
+    assert!(
+        (got.young() - truth.young()).abs() < 1e-2 * truth.young(),
+        "{got:?}"
+    );
+    assert!(
+        (got.poisson() - truth.poisson()).abs() < 5e-2 * truth.poisson(),
+        "{got:?}"
+    );
+    assert!(report.lame.mu().iter().all(|&m| m == got.mu));
+}
