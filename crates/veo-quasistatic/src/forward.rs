@@ -14,7 +14,9 @@
 //!   internal forces against `f`), with gravity folded into
 //!   $\mathbf f_i \mathrel{+}= \rho V_i \mathbf g$, plus the attraction
 //!   $\alpha\|\mathbf y_i - \mathbf x_i^*\|^2$ of eq. 4.7 when the frame
-//!   gives a target $\mathbf x_i^*$.
+//!   gives a target $\mathbf x_i^*$, plus the contact penalty
+//!   $V_i\,\alpha_c\,d(\mathbf y_i)^2$ for $d(\mathbf y_i) < 0$ of every
+//!   obstacle (eq. 4.12–4.13), with the obstacle's signed distance `d`.
 //!
 //! Fixed points are removed DOFs of the [`HessianPattern`]; they stay at
 //! their rest positions.
@@ -44,6 +46,7 @@ use std::sync::Mutex;
 use geom_common::assembly::{Assembler, ElementEnergy, HessianPattern};
 use geom_common::linear_solver::SparseCholesky;
 use geom_common::newton::{Convergence, Newton, NewtonOptions, Objective};
+use geom_common::sdf::{Obstacle, SignedDistance};
 use nalgebra::{DMatrixViewMut, Matrix3, Vector3};
 
 use crate::error::{Result, VeoError};
@@ -72,8 +75,17 @@ pub struct Loads<'a> {
     pub targets: &'a [(usize, Vector3<f64>)],
 }
 
+/// A secondary object the VEO must not penetrate (thesis §4.2.4).
+#[derive(Debug, Clone)]
+pub struct Contact {
+    /// The obstacle, by its signed distance (negative inside).
+    pub obstacle: Obstacle,
+    /// Penalty constant α_c of eq. 4.12.
+    pub stiffness: f64,
+}
+
 /// Options of the forward solver.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone)]
 pub struct ForwardOptions {
     /// Gravitational acceleration (direction and magnitude).
     pub gravity: Vector3<f64>,
@@ -89,11 +101,13 @@ pub struct ForwardOptions {
     pub absolute_tolerance: f64,
     /// Newton iterations allowed.
     pub max_iterations: usize,
+    /// Obstacles with their contact penalties (eq. 4.12–4.13).
+    pub contacts: Vec<Contact>,
 }
 
 impl Default for ForwardOptions {
     /// No gravity, ρ = 0, α = 10⁴, ε = 10⁻⁴, relative tolerance 10⁻⁹,
-    /// absolute 10⁻¹², 100 iterations.
+    /// absolute 10⁻¹², 100 iterations, no obstacles.
     fn default() -> Self {
         Self {
             gravity: Vector3::zeros(),
@@ -103,6 +117,7 @@ impl Default for ForwardOptions {
             relative_tolerance: 1e-9,
             absolute_tolerance: 1e-12,
             max_iterations: 100,
+            contacts: Vec::new(),
         }
     }
 }
@@ -128,6 +143,8 @@ pub struct VeoEnergy<'a> {
     pub loads: &'a ResolvedLoads,
     /// Attraction constant α.
     pub attraction: f64,
+    /// Obstacles (eq. 4.12–4.13).
+    pub contacts: &'a [Contact],
     /// Which neighbourhood Hessian to assemble.
     pub hessian: HessianKind,
 }
@@ -176,6 +193,13 @@ impl ElementEnergy for VeoEnergy<'_> {
             if let Some(target) = self.loads.targets[i] {
                 value += self.attraction * (y - target).norm_squared();
             }
+            let v = self.object.volumes()[i];
+            for c in self.contacts {
+                let d = c.obstacle.distance(&y);
+                if d < 0.0 {
+                    value += v * c.stiffness * d * d;
+                }
+            }
             value
         }
     }
@@ -194,6 +218,13 @@ impl ElementEnergy for VeoEnergy<'_> {
             if let Some(target) = self.loads.targets[i] {
                 g += (y - target) * (2.0 * self.attraction);
             }
+            let v = self.object.volumes()[i];
+            for c in self.contacts {
+                let d = c.obstacle.distance(&y);
+                if d < 0.0 {
+                    g += c.obstacle.gradient(&y) * (2.0 * v * c.stiffness * d);
+                }
+            }
             grad.copy_from_slice(g.as_slice());
         }
     }
@@ -210,9 +241,31 @@ impl ElementEnergy for VeoEnergy<'_> {
             }
             h *= self.object.volumes()[e];
             self.object.stencils().hessian_into(e, &h, hess);
-        } else if self.loads.targets[e - n].is_some() {
-            for d in 0..3 {
-                hess[(d, d)] = 2.0 * self.attraction;
+        } else {
+            let i = e - n;
+            let mut h = Matrix3::zeros();
+            if self.loads.targets[i].is_some() {
+                h += Matrix3::identity() * (2.0 * self.attraction);
+            }
+            let y = Vector3::new(x_e[0], x_e[1], x_e[2]);
+            let v = self.object.volumes()[i];
+            for c in self.contacts {
+                let (d, grad_d, hess_d) = c.obstacle.evaluate(&y);
+                if d < 0.0 {
+                    let k = 2.0 * v * c.stiffness;
+                    let mut block = (grad_d * grad_d.transpose() + hess_d * d) * k;
+                    // The curvature term d ∇²d is negative for convex
+                    // obstacles; Newton gets the Gauss–Newton part only.
+                    if matches!(self.hessian, HessianKind::Projected { .. }) {
+                        block = grad_d * grad_d.transpose() * k;
+                    }
+                    h += block;
+                }
+            }
+            for a in 0..3 {
+                for b in 0..3 {
+                    hess[(a, b)] = h[(a, b)];
+                }
             }
         }
     }
@@ -297,6 +350,15 @@ impl Simulator {
                 });
             }
         }
+        for c in &options.contacts {
+            if !(c.stiffness.is_finite() && c.stiffness >= 0.0) {
+                return Err(VeoError::InvalidParameter {
+                    name: "contact stiffness",
+                    value: c.stiffness,
+                    reason: "must be finite and ≥ 0",
+                });
+            }
+        }
         if !options.gravity.iter().all(|g| g.is_finite()) {
             return Err(VeoError::InvalidParameter {
                 name: "gravity",
@@ -314,6 +376,7 @@ impl Simulator {
             lame: object.lame(),
             loads: &loads,
             attraction: options.attraction,
+            contacts: &options.contacts,
             hessian: HessianKind::Exact,
         };
         let pattern = HessianPattern::with_removed_dofs(&template, 3 * n, &object.fixed_dofs());
@@ -404,6 +467,7 @@ impl Simulator {
             lame,
             loads,
             attraction: self.options.attraction,
+            contacts: &self.options.contacts,
             hessian,
         }
     }

@@ -14,7 +14,19 @@
 //!   method or by the thesis' unrolled Newton approximation (eq. 4.11), and
 //!   Adam over log μ, log λ.
 //!
-//! All errors are variants of [`VeoError`].
+//!
+//! Data and evaluation:
+//! - [`data`]: observed sequences (frames Pₜ, forces, attached targets,
+//!   train/test split) and their files.
+//! - [`airstream`]: the air-stream load model (forces fᵢ of eq. 4.6).
+//! - [`warp`]: the inverse-distance-weighted backward warp of eq. 4.14.
+//! - [`metrics`]: the distances of Table 4.1.
+//! - [`bar`]: the synthetic clamped-bar benchmark (cloud, flags, Young's
+//!   field, load cases, splits, observation noise).
+//!
+//! Neighbourhoods, MLS deformation gradients, assembly and the Newton
+//! minimiser live in [`geom_common`]; obstacles' signed distances in
+//! [`geom_common::sdf`]. All errors are variants of [`VeoError`].
 //!
 //! ## References
 //! - \[Chen2022\] H. Chen, *Discrete Representation of Elastic Bodies for
@@ -23,15 +35,22 @@
 //!   plastic and melting objects*, SCA 2004 (MLS deformation gradients).
 #![warn(missing_docs, rustdoc::broken_intra_doc_links)]
 
+pub mod airstream;
+pub mod bar;
+pub mod data;
 pub mod error;
 pub mod forward;
 pub mod learning;
 pub mod material;
+pub mod metrics;
 pub mod neo_hookean;
 pub mod object;
+pub mod warp;
 
 pub use error::{Result, VeoError};
-pub use forward::{ForwardOptions, ForwardReport, HessianKind, Loads, Simulator, VeoEnergy};
+pub use forward::{
+    Contact, ForwardOptions, ForwardReport, HessianKind, Loads, Simulator, VeoEnergy,
+};
 pub use learning::{
     GradientMethod, Grouping, Learner, LearningOptions, LearningReport, LossGradient, Observation,
 };

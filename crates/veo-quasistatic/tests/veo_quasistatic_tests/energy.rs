@@ -178,3 +178,50 @@ fn mixed_derivative_matches_finite_differences_of_the_gradient() {
         }
     }
 }
+
+#[test]
+fn contact_penalty_matches_finite_differences() {
+    use geom_common::sdf::Obstacle;
+    use veo_quasistatic::{Contact, ForwardOptions};
+    // A sphere cutting into the free end, and a plane under the bar.
+    let contacts = vec![
+        Contact {
+            obstacle: Obstacle::sphere(Vector3::new(4.0, 1.0, 2.8), 1.2).unwrap(),
+            stiffness: 50.0,
+        },
+        Contact {
+            obstacle: Obstacle::plane(Vector3::new(0.0, 0.0, 0.3), Vector3::new(0.0, 0.0, 1.0))
+                .unwrap(),
+            stiffness: 20.0,
+        },
+    ];
+    let options = ForwardOptions {
+        contacts,
+        ..tight()
+    };
+    let sim = Simulator::try_new(clamped_block(5, 3, 3, 7), options).unwrap();
+    let n = sim.object().len();
+    let loads = sim
+        .resolve_loads(
+            &Loads {
+                forces: &vec![Vector3::zeros(); n],
+                targets: &[],
+            },
+            0,
+        )
+        .unwrap();
+    let lame = heterogeneous(n);
+    let energy = sim.energy(&lame, &loads, HessianKind::Exact);
+    let x = flatten(&deformed(&sim, 8));
+    let penetrating = sim
+        .object()
+        .rest_positions()
+        .iter()
+        .filter(|p| p.z < 0.3)
+        .count();
+    assert!(penetrating > 0);
+    // Piecewise smooth (the penalty switches on at d = 0); the random state
+    // keeps every point away from d = 0 by more than the largest step.
+    check_energy_gradient(&energy, sim.pattern(), &x, 9).assert_ok(1e-6);
+    check_energy_hessian(&energy, sim.pattern(), &x, 9).assert_ok(1e-6);
+}

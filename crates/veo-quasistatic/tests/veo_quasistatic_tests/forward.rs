@@ -184,3 +184,43 @@ fn attraction_pulls_attached_points_to_their_targets() {
     );
     assert!((y[tip] - target).norm() > 0.0);
 }
+
+#[test]
+fn a_pushed_bar_rests_on_an_obstacle_plane() {
+    use geom_common::sdf::Obstacle;
+    use veo_quasistatic::Contact;
+    let plane_z = -0.4;
+    let contacts = vec![Contact {
+        obstacle: Obstacle::plane(Vector3::new(0.0, 0.0, plane_z), Vector3::new(0.0, 0.0, 1.0))
+            .unwrap(),
+        stiffness: 1e4,
+    }];
+    let free = Simulator::try_new(clamped_block(8, 3, 3, 9), tight()).unwrap();
+    let blocked = Simulator::try_new(
+        free.object().clone(),
+        ForwardOptions {
+            contacts,
+            ..tight()
+        },
+    )
+    .unwrap();
+    let lame = free.object().lame().clone();
+    let forces = end_forces(&free, 0.0, -0.05);
+    let loads = Loads {
+        forces: &forces,
+        targets: &[],
+    };
+    let lowest = |sim: &Simulator| {
+        let mut y = sim.object().rest_positions().to_vec();
+        sim.solve(&lame, &loads, 0, &mut y).unwrap();
+        y.iter().map(|p| p.z).fold(f64::MAX, f64::min)
+    };
+    let (z_free, z_blocked) = (lowest(&free), lowest(&blocked));
+    // Without the plane the tip sinks well below it; with it, penetration
+    // is of order f / (α_c V) ≈ 0.05 / 1e4.
+    assert!(z_free < plane_z - 0.2, "free tip at {z_free}");
+    assert!(
+        z_blocked > plane_z - 1e-2 && z_blocked < plane_z,
+        "blocked tip at {z_blocked}"
+    );
+}
