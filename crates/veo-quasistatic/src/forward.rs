@@ -106,7 +106,9 @@ pub struct ForwardOptions {
 }
 
 impl Default for ForwardOptions {
-    /// No gravity, ρ = 0, α = 10⁴, ε = 10⁻⁴, relative tolerance 10⁻⁹,
+    /// No gravity, ρ = 0, α = 10⁴, ε = 10⁻⁴, relative tolerance 10⁻⁷ (tighter
+    /// runs into the rounding floor of ‖∇E‖, where Newton stops on its step
+    /// test after futile line searches),
     /// absolute 10⁻¹², 100 iterations, no obstacles.
     fn default() -> Self {
         Self {
@@ -114,7 +116,7 @@ impl Default for ForwardOptions {
             density: 0.0,
             attraction: 1e4,
             projection_floor: 1e-4,
-            relative_tolerance: 1e-9,
+            relative_tolerance: 1e-7,
             absolute_tolerance: 1e-12,
             max_iterations: 100,
             contacts: Vec::new(),

@@ -1,0 +1,180 @@
+//! The synthetic bar benchmark of `docs/veo.md`: ground truth by forward
+//! solves of the banded bar, then a homogeneous fit and a per-point fit of
+//! the Lamé field on the training frames, evaluated on the test frames with
+//! the distances of thesis Table 4.1.
+//!
+//! `cargo run --release -p veo-quasistatic --example bar -- SPACING_MM EPOCHS NOISE_MM`
+//! (defaults 5, 60, 0).
+
+use std::time::Instant;
+
+use nalgebra::Vector3;
+use veo_quasistatic::bar::{self, Bar};
+use veo_quasistatic::metrics::table_4_1;
+use veo_quasistatic::{
+    ElasticObject, ForwardOptions, Grouping, LameField, Learner, LearningOptions, Loads,
+    ObjectOptions, Observation, Simulator,
+};
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let args: Vec<f64> = std::env::args()
+        .skip(1)
+        .map(|a| a.parse().expect("number"))
+        .collect();
+    let spacing = args.first().copied().unwrap_or(5.0) * 1e-3;
+    let epochs = args.get(1).copied().unwrap_or(60.0) as usize;
+    let noise = args.get(2).copied().unwrap_or(0.0) * 1e-3;
+
+    let bar = Bar::with_spacing(spacing, 0.2, 1)?;
+    let n = bar.len();
+    let truth = LameField::from_young_poisson(&bar.young, &vec![bar.poisson; n])?;
+    let object = ElasticObject::try_new(
+        bar.positions.clone(),
+        truth.clone(),
+        &ObjectOptions::default(),
+    )?
+    .with_surface(bar.surface.clone())?
+    .with_fixed(bar.clamped.clone())?;
+    let simulator = Simulator::try_new(object, ForwardOptions::default())?;
+    let cases = bar.load_cases()?;
+    let forces: Vec<Vec<Vector3<f64>>> = cases
+        .iter()
+        .map(|c| bar.forces(c))
+        .collect::<Result<_, _>>()?;
+
+    let start = Instant::now();
+    let mut observed = Vec::with_capacity(forces.len());
+    let mut y = simulator.object().rest_positions().to_vec();
+    for (t, f) in forces.iter().enumerate() {
+        let r = simulator.solve(
+            &truth,
+            &Loads {
+                forces: f,
+                targets: &[],
+            },
+            t,
+            &mut y,
+        )?;
+        observed.push(y.clone());
+        if t < 3 {
+            println!("frame {t}: {r:?}");
+        }
+    }
+    println!(
+        "points {n}, ground truth of 40 frames: {:.1} s",
+        start.elapsed().as_secs_f64()
+    );
+    let peak = observed
+        .iter()
+        .map(|y| {
+            y.iter()
+                .zip(&bar.positions)
+                .map(|(a, b)| (a - b).norm())
+                .fold(0.0, f64::max)
+        })
+        .fold(0.0, f64::max);
+    println!("largest displacement {:.1} mm", peak * 1e3);
+    let observed: Vec<Vec<Vector3<f64>>> = if noise > 0.0 {
+        observed
+            .iter()
+            .enumerate()
+            .map(|(t, y)| bar::add_noise(y, noise, 100 + t as u64))
+            .collect::<Result<_, _>>()?
+    } else {
+        observed
+    };
+
+    let (train, test) = bar::seeded_split(7);
+    let observation = |t: usize| Observation {
+        frame: t,
+        observed: &observed[t],
+        loads: Loads {
+            forces: &forces[t],
+            targets: &[],
+        },
+    };
+    let training: Vec<Observation<'_>> = train.iter().map(|&t| observation(t)).collect();
+    let learner = Learner::try_new(&simulator, &training)?;
+    let surface: Vec<usize> = (0..n).filter(|&i| bar.surface[i]).collect();
+    let evaluate = |lame: &LameField| -> Result<veo_quasistatic::metrics::Table41, Box<dyn std::error::Error>> {
+        let mut simulated = Vec::new();
+        let mut y = simulator.object().rest_positions().to_vec();
+        for &t in &test {
+            simulator.solve(lame, &Loads { forces: &forces[t], targets: &[] }, t, &mut y)?;
+            simulated.push(y.clone());
+        }
+        let obs: Vec<Vec<Vector3<f64>>> = test.iter().map(|&t| observed[t].clone()).collect();
+        Ok(table_4_1(&simulated, &obs, &surface)?)
+    };
+    let rest_table = {
+        let obs: Vec<Vec<Vector3<f64>>> = test.iter().map(|&t| observed[t].clone()).collect();
+        let rest: Vec<Vec<Vector3<f64>>> = test.iter().map(|_| bar.positions.clone()).collect();
+        table_4_1(&rest, &obs, &surface)?
+    };
+    let print = |name: &str, t: &veo_quasistatic::metrics::Table41| {
+        println!(
+            "{name:12} average {:.4} mm, p95 {:.4} mm, max {:.4} mm",
+            t.average * 1e3,
+            t.p95_of_frame_averages * 1e3,
+            t.maximum * 1e3
+        );
+    };
+    print("rest", &rest_table);
+
+    let initial = LameField::from_young_poisson(&vec![bar::YOUNG; n], &vec![bar::POISSON; n])?;
+    let timer = Instant::now();
+    let homogeneous = learner.learn(
+        &initial,
+        &LearningOptions {
+            epochs: 30,
+            learning_rate: 0.1,
+            learning_rate_decay: 0.93,
+            grouping: Grouping::Homogeneous,
+            ..LearningOptions::default()
+        },
+    )?;
+    println!(
+        "homogeneous fit: {:.1} s, E = {:.0} Pa, ν = {:.3}",
+        timer.elapsed().as_secs_f64(),
+        homogeneous.lame.get(0).young(),
+        homogeneous.lame.get(0).poisson()
+    );
+    print("homogeneous", &evaluate(&homogeneous.lame)?);
+
+    let timer = Instant::now();
+    let learned = learner.learn(
+        &homogeneous.lame,
+        &LearningOptions {
+            epochs,
+            learning_rate: 0.05,
+            learning_rate_decay: 0.99,
+            ..LearningOptions::default()
+        },
+    )?;
+    let seconds = timer.elapsed().as_secs_f64();
+    println!(
+        "per-point fit: {epochs} epochs, {seconds:.1} s, loss {:.3e} -> {:.3e}",
+        learned.loss_history[0],
+        learned.loss_history.last().unwrap()
+    );
+    print("learned", &evaluate(&learned.lame)?);
+
+    let young = learned.lame.young_moduli();
+    let median_error = |select: &dyn Fn(f64) -> bool| {
+        let mut e: Vec<f64> = (0..n)
+            .filter(|&i| select(bar.positions[i].x))
+            .map(|i| (young[i] - bar.young[i]).abs() / bar.young[i])
+            .collect();
+        e.sort_by(f64::total_cmp);
+        e[e.len() / 2]
+    };
+    let (s0, s1, _) = bar::SOFT_BAND;
+    let (h0, h1, _) = bar::STIFF_BAND;
+    println!(
+        "median relative error of E: soft band {:.3}, stiff band {:.3}, elsewhere {:.3}",
+        median_error(&|x| x > s0 && x < s1),
+        median_error(&|x| x > h0 && x < h1),
+        median_error(&|x| !((x > s0 && x < s1) || (x > h0 && x < h1))),
+    );
+    Ok(())
+}
