@@ -3,7 +3,9 @@
 //! stencils of its neighbourhoods (thesis §4.2.3, eq. 4.2–4.3).
 //!
 //! ## Neighbourhoods and weights
-//! 𝒩ᵢ holds the `k` nearest neighbours of xᵢ (thesis: k = 6). The weights
+//! 𝒩ᵢ holds the `k` nearest neighbours of xᵢ (thesis: k = 6), extended by
+//! the next nearest points where those k are coplanar (flat faces of
+//! jittered lattices), until they span ℝ³. The weights
 //! of `Wᵢ` in eq. 4.3 are Wendland's C² kernel
 //! $\varphi(q) = (1-q)^4(4q+1)$, $q = \|x_j - x_i\| / h_i$, with the
 //! support $h_i$ = [`ObjectOptions::support_scale`] × the distance of the
@@ -129,7 +131,7 @@ impl ElasticObject {
                 reason: "must be ≥ 1",
             });
         }
-        let neighbourhoods = Neighborhoods::k_nearest(&rest_positions, options.neighbours)?;
+        let neighbourhoods = spanning_neighbourhoods(&rest_positions, options.neighbours)?;
         let rest = RestCoordinates::from_offsets(&rest_positions, &neighbourhoods);
         let weights = WendlandWeights::new(&rest, options.support_scale);
         let stencils = SolidStencils::try_new(
@@ -358,6 +360,46 @@ impl ElasticObject {
         cloud.set_attribute("fixed", flags(&self.fixed))?;
         Ok(cloud)
     }
+}
+
+/// The k nearest neighbours of every point, extended, where they are
+/// coplanar, by the next nearest points (among the 3k nearest) until they
+/// span ℝ³.
+///
+/// On a jittered lattice whose boundary coordinates stay on the faces, the k
+/// = 6 nearest neighbours of a face point can all lie in the face, which
+/// makes `X W Xᵀ` exactly singular. A cloud that is coplanar everywhere
+/// still fails, with [`geom_common::Error::SingularMoment`].
+fn spanning_neighbourhoods(points: &[Vector3<f64>], k: usize) -> Result<Neighborhoods> {
+    let base = Neighborhoods::k_nearest(points, k)?;
+    let wide_k = (3 * k).min(points.len().saturating_sub(1));
+    let wide = Neighborhoods::k_nearest(points, wide_k)?;
+    let spans = |i: usize, list: &[usize]| {
+        let moment: nalgebra::Matrix3<f64> = list
+            .iter()
+            .map(|&j| {
+                let x = points[j] - points[i];
+                x * x.transpose()
+            })
+            .sum();
+        let eigenvalues = moment.symmetric_eigenvalues();
+        eigenvalues.min() > 1e-6 * eigenvalues.max()
+    };
+    let lists = (0..points.len())
+        .map(|i| {
+            let mut list = base.neighbours(i).to_vec();
+            for &j in wide.neighbours(i) {
+                if spans(i, &list) {
+                    break;
+                }
+                if !list.contains(&j) {
+                    list.push(j);
+                }
+            }
+            list
+        })
+        .collect();
+    Ok(Neighborhoods::from_lists(lists))
 }
 
 fn check_length(name: &'static str, len: usize, expected: usize) -> Result<()> {

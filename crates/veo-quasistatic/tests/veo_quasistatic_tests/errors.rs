@@ -282,3 +282,21 @@ fn a_forward_solve_that_does_not_converge_names_its_frame() {
         "{err}"
     );
 }
+
+#[test]
+fn coplanar_face_neighbourhoods_are_extended_until_they_span_space() {
+    // The benchmark bar at 5 mm keeps boundary coordinates on its faces and
+    // jitters the others: the six nearest neighbours of some face points
+    // all lie in the face (point 198 of seed 1). Those neighbourhoods take
+    // further points instead of failing.
+    let bar = veo_quasistatic::bar::Bar::with_spacing(0.005, 0.2, 1).unwrap();
+    let n = bar.len();
+    let object = ElasticObject::try_new(bar.positions, unit(n), &ObjectOptions::default()).unwrap();
+    assert!(
+        object.neighbours(198).len() > 6,
+        "{:?}",
+        object.neighbours(198)
+    );
+    assert!((0..n).all(|i| object.neighbours(i).len() >= 6));
+    assert!((0..n).all(|i| object.stencils().condition(i).is_finite()));
+}
