@@ -1,0 +1,123 @@
+//! Forward solves (cold and warm), one adjoint gradient and one learning
+//! epoch on a clamped bar, the set-up of the synthetic benchmark
+//! (`veo_quasistatic::bar`) at a coarse spacing.
+//!
+//! `VEO_BENCH_SPACING` (mm) sets the spacing: 5 (default, about 3k points)
+//! or 2.5 (the full bar, about 23k points).
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use nalgebra::Vector3;
+use veo_quasistatic::bar::Bar;
+use veo_quasistatic::{
+    ElasticObject, ForwardOptions, GradientMethod, LameField, Learner, LearningOptions, Loads,
+    ObjectOptions, Observation, Simulator,
+};
+
+struct Setup {
+    simulator: Simulator,
+    truth: LameField,
+    forces: Vec<Vec<Vector3<f64>>>,
+    observed: Vec<Vec<Vector3<f64>>>,
+}
+
+fn setup(frames: usize) -> Setup {
+    let spacing_mm: f64 = std::env::var("VEO_BENCH_SPACING")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(5.0);
+    let bar = Bar::with_spacing(spacing_mm * 1e-3, 0.2, 1).expect("bar");
+    let poisson = vec![bar.poisson; bar.len()];
+    let truth = LameField::from_young_poisson(&bar.young, &poisson).expect("field");
+    let object = ElasticObject::try_new(
+        bar.positions.clone(),
+        truth.clone(),
+        &ObjectOptions::default(),
+    )
+    .expect("object")
+    .with_surface(bar.surface.clone())
+    .expect("surface")
+    .with_fixed(bar.clamped.clone())
+    .expect("clamp");
+    let simulator = Simulator::try_new(object, ForwardOptions::default()).expect("simulator");
+    let cases = bar.load_cases().expect("load cases");
+    let forces: Vec<Vec<Vector3<f64>>> = cases
+        .iter()
+        .take(frames)
+        .map(|c| bar.forces(c).expect("forces"))
+        .collect();
+    let mut y = simulator.object().rest_positions().to_vec();
+    let observed = forces
+        .iter()
+        .enumerate()
+        .map(|(t, f)| {
+            simulator
+                .solve(
+                    &truth,
+                    &Loads {
+                        forces: f,
+                        targets: &[],
+                    },
+                    t,
+                    &mut y,
+                )
+                .expect("ground truth");
+            y.clone()
+        })
+        .collect();
+    Setup {
+        simulator,
+        truth,
+        forces,
+        observed,
+    }
+}
+
+fn benches(c: &mut Criterion) {
+    let s = setup(4);
+    let sim = &s.simulator;
+    let loads = |t: usize| Loads {
+        forces: &s.forces[t],
+        targets: &[],
+    };
+    let mut group = c.benchmark_group(format!("bar_{}_points", sim.object().len()));
+    group.sample_size(10);
+    group.bench_function("forward_cold", |b| {
+        b.iter(|| {
+            let mut y = sim.object().rest_positions().to_vec();
+            sim.solve(&s.truth, &loads(1), 1, &mut y).expect("solve")
+        })
+    });
+    group.bench_function("forward_warm", |b| {
+        b.iter(|| {
+            let mut y = s.observed[0].clone();
+            sim.solve(&s.truth, &loads(1), 1, &mut y).expect("solve")
+        })
+    });
+    let observations: Vec<Observation<'_>> = (0..s.forces.len())
+        .map(|t| Observation {
+            frame: t,
+            observed: &s.observed[t],
+            loads: loads(t),
+        })
+        .collect();
+    let start = LameField::homogeneous(sim.object().len(), s.truth.get(0)).expect("start");
+    let one = Learner::try_new(sim, &observations[..1]).expect("learner");
+    group.bench_function("adjoint_gradient_1_frame", |b| {
+        b.iter(|| {
+            one.loss_gradient(&start, GradientMethod::Adjoint)
+                .expect("gradient")
+        })
+    });
+    let all = Learner::try_new(sim, &observations).expect("learner");
+    let epoch = LearningOptions {
+        epochs: 1,
+        ..LearningOptions::default()
+    };
+    group.bench_function("epoch_4_frames", |b| {
+        b.iter(|| all.learn(&start, &epoch).expect("epoch"))
+    });
+    group.finish();
+}
+
+criterion_group!(veo, benches);
+criterion_main!(veo);
