@@ -123,23 +123,17 @@ fn environment_keys_are_checked_with_their_path() {
 }
 
 #[test]
-fn a_valence_3_vertex_is_rejected_with_the_face_not_a_panic() {
-    // libigl's bunny has 9 valence-3 vertices; the scene ships a copy
-    // without them. With the original, face 362 has vertex 533 opposite two
-    // of its edges.
+fn a_mesh_with_valence_3_vertices_validates() {
+    // libigl's bunny has 9 valence-3 vertices: next to each, one vertex is
+    // opposite two edges of a face and shares one stencil slot.
     let scene = dreb_tests::repo_root().join("scenes/plastic_bunny_heat.toml");
     let scene = scene.to_str().unwrap();
-    let out = dreb(&[
+    dreb(&[
         "validate",
         scene,
         "--set",
         "mesh.path=meshes/libigl_bunny.off",
-    ]);
-    out.expect_code(1);
-    assert!(
-        out.stderr.contains("face 362") && out.stderr.contains("valence-3"),
-        "{}",
-        out.stderr
-    );
+    ])
+    .expect_code(0);
     dreb(&["validate", scene]).expect_code(0);
 }

@@ -16,7 +16,8 @@
 //! ## Element layout
 //! Element f is face f = (v₀, v₁, v₂) with its stencil: local DOFs are the
 //! coordinates of v₀, v₁, v₂, then of the opposite vertex across each
-//! *interior* edge, in edge order (edge e is opposite vₑ), then (director
+//! *interior* edge, in edge order (edge e is opposite vₑ; a vertex opposite
+//! two edges, next to a valence-3 vertex, is listed once), then (director
 //! operators) the angles θ₀, θ₁, θ₂ of the face's three edges. Boundary edges
 //! contribute no opposite vertex, so a face has 9 to 18 local DOFs with the
 //! averaged operator and 12 to 21 with a director operator.
@@ -182,13 +183,23 @@ impl KoiterShell {
             for &v in face {
                 dofs.extend([3 * v, 3 * v + 1, 3 * v + 2]);
             }
-            let mut slots = [None; 3];
-            let mut next = 3u8;
+            // Around a valence-3 vertex one vertex is opposite two edges of
+            // the face: it gets one slot, shared by both edges.
+            let mut slots: [Option<u8>; 3] = [None; 3];
+            let mut placed = [usize::MAX; 3];
+            let mut count = 0;
             for e in 0..3 {
                 if let Some(q) = opp[e] {
-                    dofs.extend([3 * q, 3 * q + 1, 3 * q + 2]);
-                    slots[e] = Some(next);
-                    next += 1;
+                    let k = match placed[..count].iter().position(|&v| v == q) {
+                        Some(k) => k,
+                        None => {
+                            dofs.extend([3 * q, 3 * q + 1, 3 * q + 2]);
+                            placed[count] = q;
+                            count += 1;
+                            count - 1
+                        }
+                    };
+                    slots[e] = Some(3 + k as u8);
                 }
             }
             if director {
@@ -287,8 +298,8 @@ impl KoiterShell {
             0..9 => Some(full),
             9..ANGLES => slots[full / 3 - 3].map(|s| 3 * usize::from(s) + full % 3),
             _ => self.operator.director().map(|_| {
-                let interior = slots.iter().filter(|s| s.is_some()).count();
-                3 * (3 + interior) + full - ANGLES
+                let vertex_slots = slots.iter().flatten().map(|&s| usize::from(s) + 1).max();
+                3 * vertex_slots.unwrap_or(3) + full - ANGLES
             }),
         }
     }

@@ -267,22 +267,15 @@ impl ShellScene {
                 mesh.num_vertices()
             );
         }
-        // The mid-edge bending element of a face holds its three vertices
-        // and its opposite vertices; a valence-3 vertex makes one vertex
-        // opposite two edges of a face, and the element degenerate.
+        // The bending element of a face holds its three vertices and its
+        // opposite vertices; an opposite vertex that is a vertex of the face
+        // itself (two faces on the same three vertices) has no bending hinge.
         let opposite = mesh.topology().opposite_vertices();
         for (f, face) in mesh.faces().iter().enumerate() {
-            let o: Vec<usize> = opposite[f].iter().flatten().copied().collect();
-            if let Some(&v) = o
-                .iter()
-                .enumerate()
-                .find(|&(i, v)| face.contains(v) || o[..i].contains(v))
-                .map(|(_, v)| v)
-            {
+            if let Some(&v) = opposite[f].iter().flatten().find(|v| face.contains(v)) {
                 bail!(
-                    "face {f} of the mesh has vertex {v} opposite two of its edges (a valence-3 \
-                     vertex, or a fold): the mid-edge bending stencil needs three distinct \
-                     neighbours; remove the vertex from the mesh"
+                    "face {f} of the mesh has its own vertex {v} opposite one of its edges (two \
+                     faces on the same three vertices): the bending stencil is degenerate"
                 );
             }
         }

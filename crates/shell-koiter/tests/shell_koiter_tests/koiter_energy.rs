@@ -13,7 +13,7 @@ use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64;
 use shell_koiter::fundamental_forms::{first_fundamental_form, second_fundamental_form};
-use shell_koiter::{KoiterShell, MidEdgeNormals, ShellRestState, StVK};
+use shell_koiter::{KoiterShell, MidEdgeNormals, ShapeOperator, ShellRestState, StVK};
 
 const NORMALS: [MidEdgeNormals; 2] = [MidEdgeNormals::AreaWeighted, MidEdgeNormals::UnitAverage];
 
@@ -520,4 +520,81 @@ fn one_pass_element_derivatives_equal_the_separate_ones() {
             }
         }
     }
+}
+
+/// A jittered sheet with a valence-3 vertex: face 0 of the grid split into
+/// three around its centroid, so next to the new vertex one vertex is
+/// opposite two edges of a face.
+fn sheet_with_valence_3_vertex() -> TriMesh {
+    let base = sheet();
+    let mut positions = base.positions().to_vec();
+    let mut faces = base.faces().to_vec();
+    let [a, b, c] = faces[0];
+    let centre = (positions[a] + positions[b] + positions[c]) / 3.0;
+    positions.push(centre);
+    let m = positions.len() - 1;
+    faces[0] = [a, b, m];
+    faces.push([b, c, m]);
+    faces.push([c, a, m]);
+    TriMesh::try_new(positions, faces).unwrap()
+}
+
+#[test]
+fn valence_3_vertices_share_a_stencil_slot() {
+    let mesh = sheet_with_valence_3_vertex();
+    let tetrahedron = TriMesh::try_new(
+        vec![
+            Vector3::new(0.0, 0.0, 0.0),
+            Vector3::new(1.0, 0.0, 0.1),
+            Vector3::new(0.2, 1.0, -0.1),
+            Vector3::new(0.3, 0.3, 1.0),
+        ],
+        vec![[0, 2, 1], [0, 1, 3], [1, 2, 3], [0, 3, 2]],
+    )
+    .unwrap();
+    for operator in [
+        ShapeOperator::AveragedMidEdge(MidEdgeNormals::AreaWeighted),
+        ShapeOperator::MidEdgeTan,
+        ShapeOperator::Hinge,
+    ] {
+        let mut rng = Pcg64::seed_from_u64(32);
+        let shaken: Vec<f64> = tetrahedron
+            .positions()
+            .iter()
+            .flat_map(|p| [p.x, p.y, p.z])
+            .map(|c| c + rng.random_range(-0.1..0.1))
+            .collect();
+        for (mesh, positions) in [(&mesh, deformed(&mesh, 32)), (&tetrahedron, shaken)] {
+            let energy = KoiterShell::with_shape_operator(mesh, perturbed_rest(mesh, 31), operator);
+            // Every stencil lists each DOF once (the pattern would panic).
+            let x = energy.initial_dofs(&positions);
+            let pattern = HessianPattern::new(&energy, x.len());
+            check_energy_gradient(&energy, &pattern, &x, 33).assert_ok(FD_TOLERANCE);
+            check_energy_hessian(&energy, &pattern, &x, 34).assert_ok(FD_TOLERANCE);
+        }
+    }
+    // In the tetrahedron every face has one opposite vertex for its three
+    // edges: 12 position DOFs per element.
+    let energy = KoiterShell::new(
+        &tetrahedron,
+        perturbed_rest(&tetrahedron, 1),
+        MidEdgeNormals::AreaWeighted,
+    );
+    assert!((0..4).all(|f| energy.element_dofs(f).len() == 12));
+    // Zero energy and gradient at rest on the split sheet.
+    let rest = ShellRestState::from_rest_mesh(
+        &mesh,
+        MidEdgeNormals::AreaWeighted,
+        0.05,
+        StVK::new(1.0, 0.3),
+    )
+    .unwrap();
+    let energy = KoiterShell::new(&mesh, rest, MidEdgeNormals::AreaWeighted);
+    let x: Vec<f64> = mesh
+        .positions()
+        .iter()
+        .flat_map(|p| [p.x, p.y, p.z])
+        .collect();
+    let (s, b) = energy.energies(&x);
+    assert!(s.abs() < 1e-20 && b.abs() < 1e-20, "{s} {b}");
 }
