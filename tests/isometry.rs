@@ -1,24 +1,10 @@
 //! `dreb run` on a small isometric locking square (thesis Fig. 3.1).
 
-use dreb_tests::{dreb, repo_root};
+use dreb_tests::{dreb, repo_root, run_report};
 
 fn run(out: &std::path::Path, sets: &[&str]) -> serde_json::Value {
     let scene = repo_root().join("tests/scenes/isometry_square.toml");
-    let mut args = vec![
-        "run",
-        scene.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--force",
-        "--record",
-        "none",
-    ];
-    for s in sets {
-        args.extend(["--set", s]);
-    }
-    dreb(&args).expect_code(0);
-    let text = std::fs::read_to_string(out.join("report.json")).expect("report.json");
-    serde_json::from_str(&text).expect("report.json is JSON")
+    run_report(&scene, out, &["--record", "none"], sets)
 }
 
 #[test]

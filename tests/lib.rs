@@ -100,6 +100,26 @@ pub fn dreb(args: &[&str]) -> Output {
     dreb_in(&repo_root(), args)
 }
 
+/// `dreb run SCENE --out OUT --force [extra…] [--set s]…`, which must exit 0,
+/// and the run's `report.json`. `out` is a fresh temporary folder, which
+/// exists, hence `--force`.
+pub fn run_report(scene: &Path, out: &Path, extra: &[&str], sets: &[&str]) -> serde_json::Value {
+    let mut args = vec![
+        "run",
+        scene.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--force",
+    ];
+    args.extend(extra);
+    for s in sets {
+        args.extend(["--set", s]);
+    }
+    dreb(&args).expect_code(0);
+    let text = std::fs::read_to_string(out.join("report.json")).expect("report.json");
+    serde_json::from_str(&text).expect("report.json is JSON")
+}
+
 /// Parses `dreb mesh info --json FILE`.
 pub fn mesh_info_json(file: &Path) -> (Option<i32>, serde_json::Value) {
     let out = dreb(&["mesh", "info", "--json", file.to_str().expect("UTF-8 path")]);

@@ -3,25 +3,11 @@
 
 use std::path::Path;
 
-use dreb_tests::{dreb, repo_root};
+use dreb_tests::{dreb, repo_root, run_report};
 
-/// Runs a shipped scene into `out` (a fresh temporary folder, which exists,
-/// hence `--force`).
+/// Runs a shipped scene into `out` and returns its report.
 fn run_scene(scene: &str, out: &Path, sets: &[&str]) -> serde_json::Value {
-    let scene = repo_root().join("scenes").join(scene);
-    let mut args = vec![
-        "run",
-        scene.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--force",
-    ];
-    for s in sets {
-        args.extend(["--set", s]);
-    }
-    dreb(&args).expect_code(0);
-    let text = std::fs::read_to_string(out.join("report.json")).expect("report.json");
-    serde_json::from_str(&text).expect("report.json is JSON")
+    run_report(&repo_root().join("scenes").join(scene), out, &[], sets)
 }
 
 #[test]

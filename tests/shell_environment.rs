@@ -2,26 +2,11 @@
 //! through a paper strip swells its rest state (thesis §2.3–2.4, Fig. 2.5),
 //! and bad `[environment]` input is rejected with its key path.
 
-use dreb_tests::{dreb, test_scene};
+use dreb_tests::{dreb, run_report, test_scene};
 
 /// Runs a test scene into a fresh folder and returns its report.
 fn run(scene: &str, out: &std::path::Path, sets: &[&str]) -> serde_json::Value {
-    let path = test_scene(scene);
-    let mut args = vec![
-        "run",
-        path.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--force",
-        "--record",
-        "mcap",
-    ];
-    for s in sets {
-        args.extend(["--set", s]);
-    }
-    dreb(&args).expect_code(0);
-    let text = std::fs::read_to_string(out.join("report.json")).expect("report.json");
-    serde_json::from_str(&text).expect("report.json is JSON")
+    run_report(&test_scene(scene), out, &["--record", "mcap"], sets)
 }
 
 #[test]
