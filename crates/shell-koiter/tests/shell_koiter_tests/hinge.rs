@@ -22,7 +22,9 @@ use shell_koiter::hinge::{
 };
 use shell_koiter::{KoiterShell, MidEdgeNormals, ShapeOperator, ShellRestState, StVK};
 
-use super::koiter_energy::{FD_TOLERANCE, deformed, gather, perturbed_rest, sheet};
+use super::koiter_energy::{
+    FD_TOLERANCE, deformed, gather, perturbed_rest, shape_operator_eigenvalues_of, sheet,
+};
 
 /// A random non-degenerate hinge `[p, a, b, q]` folded by up to ±1.2 rad.
 fn random_hinge(rng: &mut Pcg64) -> [f64; 12] {
@@ -144,22 +146,9 @@ fn rest_heights_are_the_heights_of_the_rest_triangle() {
 /// Eigenvalues (smaller, larger) of a⁻¹b_H for every face with three
 /// neighbours, at rest metric ā = a.
 fn hinge_eigenvalues(mesh: &TriMesh) -> Vec<(f64, f64)> {
-    let x = mesh.positions();
-    mesh.faces()
-        .iter()
-        .zip(mesh.topology().opposite_vertices())
-        .filter(|(_, opp)| opp.iter().all(Option::is_some))
-        .map(|(face, opp)| {
-            let v = face.map(|i| x[i]);
-            let q = opp.map(|o| o.map(|i| x[i]));
-            let a = first_fundamental_form(&v);
-            let s = a.try_inverse().unwrap()
-                * second_form_from_heights(&hinge_edge_heights(&v, &q, &a));
-            let (tr, det) = (s.trace(), s.determinant());
-            let disc = (0.25 * tr * tr - det).max(0.0).sqrt();
-            (0.5 * tr - disc, 0.5 * tr + disc)
-        })
-        .collect()
+    shape_operator_eigenvalues_of(mesh, |v, q, a| {
+        second_form_from_heights(&hinge_edge_heights(v, q, a))
+    })
 }
 
 #[test]

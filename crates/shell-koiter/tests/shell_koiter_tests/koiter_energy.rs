@@ -221,8 +221,17 @@ fn energy_is_invariant_under_relabelling() {
 }
 
 /// Eigenvalues (smaller, larger) of a⁻¹b for every face whose stencil is
-/// complete.
+/// complete, with the mid-edge second form.
 fn shape_operator_eigenvalues(mesh: &TriMesh, normals: MidEdgeNormals) -> Vec<(f64, f64)> {
+    shape_operator_eigenvalues_of(mesh, |v, q, _| second_fundamental_form(v, q, normals))
+}
+
+/// Eigenvalues (smaller, larger) of a⁻¹b for every face whose stencil is
+/// complete, with b = `second_form(vertices, opposite vertices, a)`.
+pub(super) fn shape_operator_eigenvalues_of(
+    mesh: &TriMesh,
+    second_form: impl Fn(&[Vector3<f64>; 3], &[Option<Vector3<f64>>; 3], &Matrix2<f64>) -> Matrix2<f64>,
+) -> Vec<(f64, f64)> {
     let x = mesh.positions();
     let opposite = mesh.topology().opposite_vertices();
     mesh.faces()
@@ -233,7 +242,7 @@ fn shape_operator_eigenvalues(mesh: &TriMesh, normals: MidEdgeNormals) -> Vec<(f
             let v = face.map(|i| x[i]);
             let q = opp.map(|o| o.map(|i| x[i]));
             let a = first_fundamental_form(&v);
-            let b = second_fundamental_form(&v, &q, normals);
+            let b = second_form(&v, &q, &a);
             // a⁻¹b is similar to the symmetric a^{-1/2} b a^{-1/2}, so its
             // eigenvalues are real: take them from the characteristic
             // polynomial.
