@@ -53,7 +53,7 @@ use nalgebra::{Matrix2, SVector, Vector3};
 use num_dual::{Dual2SVec64, DualNum};
 
 use crate::fundamental_forms::{first_fundamental_form, second_form_from_heights};
-use crate::midedge::EdgeHeightDerivatives;
+use crate::midedge::{EdgeHeightDerivatives, pack};
 
 /// tan(θ/2) of the hinge `x` = `[p, a, b, q]`, for any scalar type.
 pub fn half_angle_tangent_generic<D: DualNum + Copy>(x: &[D; 12]) -> D {
@@ -82,8 +82,7 @@ pub fn half_angle_tangent(
     b: &Vector3<f64>,
     q: &Vector3<f64>,
 ) -> f64 {
-    let x: [f64; 12] = std::array::from_fn(|k| [p, a, b, q][k / 3][k % 3]);
-    half_angle_tangent_generic(&x)
+    half_angle_tangent_generic(&pack(p, a, b, q))
 }
 
 /// tan(θ/2) with its gradient and Hessian in the layout `[p, a, b, q]`, by

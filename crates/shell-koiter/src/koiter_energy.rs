@@ -38,7 +38,7 @@ use crate::hinge::{
 };
 use crate::material::StVK;
 use crate::midedge::{
-    MidEdgeNormals, edge_height_derivatives, edge_height_generic, edge_height_gradient,
+    MidEdgeNormals, edge_height_derivatives, edge_height_generic, edge_height_gradient, pack,
 };
 use crate::midedge_director::{
     DirectorEdge, DirectorVariant, altitude_generic, director_edge_height,
@@ -544,13 +544,13 @@ impl KoiterShell {
                 (Some(normals), false) => edge_height_gradient(&p, &a, &b, &q, normals),
                 // The hinge operator: cₑ = h̄ₑ tan(θₑ/2).
                 (None, true) => {
-                    let d = half_angle_tangent_derivatives(&pack(&[p, a, b, q]));
+                    let d = half_angle_tangent_derivatives(&pack(&p, &a, &b, &q));
                     let h = rest_height[e];
                     hinge_hessians[e] = Some((d.hessian * h, slots));
                     (h * d.value, d.gradient * h)
                 }
                 (None, false) => {
-                    let (value, gradient) = half_angle_tangent_gradient(&pack(&[p, a, b, q]));
+                    let (value, gradient) = half_angle_tangent_gradient(&pack(&p, &a, &b, &q));
                     (rest_height[e] * value, gradient * rest_height[e])
                 }
             };
@@ -829,11 +829,6 @@ impl ElementEnergy for DirectorAngles<'_> {
             hess[(e, e)] += t.bend_scale * dw * d[e].2;
         }
     }
-}
-
-/// Four vertices as one 12-vector `[p, a, b, q]`.
-fn pack(v: &[Vector3<f64>; 4]) -> [f64; 12] {
-    std::array::from_fn(|k| v[k / 3][k % 3])
 }
 
 fn local_vertex(x_e: &[f64], slot: usize) -> Vector3<f64> {

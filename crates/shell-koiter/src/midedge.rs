@@ -101,7 +101,13 @@ pub fn edge_height(
     edge_height_generic(&pack(p, a, b, q), normals)
 }
 
-fn pack(p: &Vector3<f64>, a: &Vector3<f64>, b: &Vector3<f64>, q: &Vector3<f64>) -> [f64; 12] {
+/// The hinge (p, a, b, q) as one 12-vector `[p, a, b, q]`.
+pub(crate) fn pack(
+    p: &Vector3<f64>,
+    a: &Vector3<f64>,
+    b: &Vector3<f64>,
+    q: &Vector3<f64>,
+) -> [f64; 12] {
     let mut x = [0.0; 12];
     for (k, v) in [p, a, b, q].into_iter().enumerate() {
         x[3 * k..3 * k + 3].copy_from_slice(v.as_slice());
