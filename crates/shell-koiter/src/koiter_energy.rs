@@ -528,7 +528,11 @@ impl KoiterShell {
         let mut heights = [0.0; 3];
         let mut g = SMatrix::<f64, AVERAGED, 3>::zeros();
         let mut hinge_hessians: [Option<(SMatrix<f64, 12, 12>, [usize; 4])>; 3] = [None; 3];
-        let rest_height = rest_heights(self.rest.a_bar(f));
+        // Rest heights h̄ₑ, used by the hinge operator only.
+        let rest_height = match normals {
+            None => rest_heights(self.rest.a_bar(f)),
+            Some(_) => [0.0; 3],
+        };
         for e in 0..3 {
             let Some(q) = self.opposite_slots[f][e] else {
                 continue;
