@@ -50,6 +50,7 @@ pub mod error;
 pub mod generators;
 pub mod io;
 pub mod laplacian;
+pub mod lbfgs;
 pub mod linear_solver;
 pub mod mesh;
 pub mod mls;

@@ -1,6 +1,7 @@
 mod assembly;
 mod generators;
 mod io;
+mod lbfgs;
 mod linear_solver;
 mod mesh;
 mod mls;
