@@ -22,9 +22,11 @@ use geom_common::newton::{Newton, NewtonOptions, NewtonReport, Objective};
 use nalgebra::{DMatrixViewMut, Matrix2, Vector3};
 
 use crate::error::{Result, ShellError};
+use crate::ground::GroundPlane;
 use crate::koiter_energy::KoiterShell;
 use crate::material::StVK;
 use crate::rest_state::{ShellRestState, rest_forms_of};
+use crate::step_solver::{StepSolver, StepSolvers};
 
 /// Lumped vertex masses λᵢ = Σ_{f∋i} ρ h_f √det ā_f / 6 (thesis §2.3,
 /// "Mass Matrix").
@@ -56,6 +58,10 @@ pub struct ShellOptions {
     /// Per-element projection of the Hessian to positive semi-definite
     /// (off by default: exact Hessian with the diagonal-shift fallback).
     pub projection: PsdProjection,
+    /// Newton (default) or L-BFGS for each step or static solve.
+    pub solver: StepSolver,
+    /// A ground plane enforced by penalty (none by default).
+    pub ground: Option<GroundPlane>,
 }
 
 impl Default for ShellOptions {
@@ -69,6 +75,8 @@ impl Default for ShellOptions {
             newton: NewtonOptions::default(),
             step_relative_tolerance: 1e-6,
             projection: PsdProjection::None,
+            solver: StepSolver::Newton,
+            ground: None,
         }
     }
 }
@@ -94,7 +102,7 @@ pub struct ShellSimulation {
     positions: Vec<f64>,
     velocities: Vec<f64>,
     assembler: Assembler,
-    newton: Newton,
+    solvers: StepSolvers,
     options: ShellOptions,
     time: f64,
 }
@@ -149,6 +157,7 @@ impl ShellSimulation {
             target: initial.clone(),
             inv_dt2: 0.0,
             gravity: options.gravity,
+            ground: options.ground.clone(),
         };
         let removed: Vec<usize> = pinned
             .iter()
@@ -168,7 +177,7 @@ impl ShellSimulation {
             velocities: vec![0.0; initial.len()],
             positions: initial,
             assembler: Assembler::new(pattern),
-            newton,
+            solvers: StepSolvers::new(newton),
             options,
             time: 0.0,
         })
@@ -306,7 +315,8 @@ impl ShellSimulation {
             assembler: &mut self.assembler,
             projection: self.options.projection,
         };
-        Ok(self.newton.minimize(&mut objective, x, newton)?)
+        self.solvers
+            .minimize(self.options.solver, &mut objective, x, newton)
     }
 
     /// The damping energy for a step of length `dt` from the current state.
@@ -356,6 +366,7 @@ struct Inertia {
     target: Vec<f64>,
     inv_dt2: f64,
     gravity: Vector3<f64>,
+    ground: Option<GroundPlane>,
 }
 
 impl Inertia {
@@ -366,7 +377,8 @@ impl Inertia {
                 let r = x[d] - self.target[3 * v + d];
                 0.5 * m * self.inv_dt2 * r * r - m * self.gravity[d] * x[d]
             })
-            .sum()
+            .sum::<f64>()
+            + self.ground.as_ref().map_or(0.0, |g| g.value(x))
     }
 }
 
@@ -417,6 +429,9 @@ impl ElementEnergy for StepEnergy<'_> {
                 grad[d] = m * self.inertia.inv_dt2 * (x_e[d] - self.inertia.target[3 * v + d])
                     - m * self.inertia.gravity[d];
             }
+            if let Some(g) = &self.inertia.ground {
+                g.add_gradient(x_e, grad);
+            }
         }
     }
 
@@ -432,6 +447,9 @@ impl ElementEnergy for StepEnergy<'_> {
             let m = self.inertia.mass[e - faces];
             for d in 0..3 {
                 hess[(d, d)] = m * self.inertia.inv_dt2;
+            }
+            if let Some(g) = &self.inertia.ground {
+                g.add_hessian(x_e, &mut hess);
             }
         }
     }

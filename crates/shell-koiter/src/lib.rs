@@ -17,7 +17,8 @@
 //! - [`rest_state`]: per-face ā, b̄, thickness and material.
 //! - [`growth`]: rest forms ā, b̄ from growth and swelling laws and JSON files.
 //! - [`dynamics`]: lumped masses, implicit Euler with Kelvin–Voigt damping,
-//!   static equilibrium, pinned vertices.
+//!   static equilibrium, pinned vertices; [`step_solver`]: Newton or L-BFGS
+//!   per solve; [`ground`]: a ground plane by penalty.
 //! - [`environment`]: diffusion coupled to the rest state and the mechanics.
 //! - [`koiter_energy`]: [`KoiterShell`], the elastic energy as an
 //!   [`geom_common::assembly::ElementEnergy`], with a choice of
@@ -47,6 +48,7 @@ pub mod dynamics;
 pub mod environment;
 pub mod error;
 pub mod fundamental_forms;
+pub mod ground;
 pub mod growth;
 pub mod hinge;
 pub mod koiter_energy;
@@ -54,6 +56,7 @@ pub mod material;
 pub mod midedge;
 pub mod midedge_director;
 pub mod rest_state;
+pub mod step_solver;
 
 pub use error::{Result, ShellError};
 pub use koiter_energy::{BendingHessian, KoiterShell, ShapeOperator};

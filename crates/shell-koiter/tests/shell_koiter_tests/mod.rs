@@ -3,6 +3,8 @@ mod diffusion;
 mod director;
 mod dynamics;
 mod environment;
+mod ground;
 mod growth;
 mod hinge;
 mod koiter_energy;
+mod step_solver;
