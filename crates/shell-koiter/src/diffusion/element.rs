@@ -28,6 +28,19 @@
 //! The surface mass of the top face ($z = h/2$, where $\phi^+ = 1$ and
 //! $\phi^- = 0$) is $P$ on the top block, and likewise for the bottom.
 //!
+//! ## Lumped variant
+//! Evaluating the zero-order integrals $P$ and $Z$ by nodal (vertex)
+//! quadrature instead, $P^L = \tfrac{A}{3}I$ and $Z^L = \tfrac h2 I$, gives
+//! the lumped mass $M^L_e = Z^L\otimes P^L = \tfrac{Ah}{6}I$ (the row sums of
+//! $M_e$) and the stiffness $K^L_e = Z^L\otimes L + Y\otimes P^L$, which
+//! couples m⁺ᵥ only to m⁻ᵥ across the thickness. Its off-diagonal entries
+//! are $\tfrac h2 L_{vw}$ and $-\tfrac{A}{3h}$, so when no $L_{vw}$ is
+//! positive (ā-Delaunay meshes: the cotangent weights are ≥ 0) the implicit
+//! Euler matrix is an M-matrix and the step keeps m ≥ 0 under non-negative
+//! sources (discrete maximum principle), which the consistent $M_e$ does not:
+//! its positive off-diagonal entries make the dry face of a one-sided flux
+//! go negative. The exchange matrix is lumped the same way, κ P^L.
+//!
 //! Consequences used by the solver and its tests: every row of $K_e$ sums to
 //! zero ($G\mathbf 1 = 0$ and $Y\mathbf 1 = 0$), so constants are steady and
 //! $\int m\,dV$ is conserved; $\mathbf 1^\top M_e\mathbf 1 = Ah$, the prism's
@@ -86,6 +99,18 @@ pub fn prism_stiffness(a_bar: &Matrix2<f64>, thickness: f64) -> Matrix6<f64> {
     stiffness_of(&FaceGeometry::new(a_bar, thickness))
 }
 
+/// The lumped prism mass $M^L_e = \tfrac{Ah}{6}I$ of a face with rest form
+/// `a_bar` and thickness `thickness` (see the [module](crate::diffusion::element)).
+pub fn lumped_prism_mass(a_bar: &Matrix2<f64>, thickness: f64) -> Matrix6<f64> {
+    lumped_mass_of(&FaceGeometry::new(a_bar, thickness))
+}
+
+/// The lumped prism stiffness $K^L_e = Z^L\otimes L + Y\otimes P^L$ of a
+/// face with rest form `a_bar` and thickness `thickness`.
+pub fn lumped_prism_stiffness(a_bar: &Matrix2<f64>, thickness: f64) -> Matrix6<f64> {
+    lumped_stiffness_of(&FaceGeometry::new(a_bar, thickness))
+}
+
 /// $Z\otimes B$ plus, if given, $Y\otimes C$ for 3×3 blocks B, C.
 fn kron(h: f64, b: &Matrix3<f64>, c: Option<&Matrix3<f64>>) -> Matrix6<f64> {
     let (z_diag, z_off) = (h / 3.0, h / 6.0);
@@ -114,6 +139,27 @@ pub(crate) fn stiffness_of(face: &FaceGeometry) -> Matrix6<f64> {
     kron(face.thickness, &face.laplacian, Some(&face_mass(face.area)))
 }
 
+pub(crate) fn lumped_mass_of(face: &FaceGeometry) -> Matrix6<f64> {
+    Matrix6::from_diagonal_element(face.area * face.thickness / 6.0)
+}
+
+pub(crate) fn lumped_stiffness_of(face: &FaceGeometry) -> Matrix6<f64> {
+    let h = face.thickness;
+    let across = face.area / (3.0 * h);
+    let mut out = Matrix6::zeros();
+    for r in 0..3 {
+        for s in 0..3 {
+            out[(r, s)] = 0.5 * h * face.laplacian[(r, s)];
+            out[(r + 3, s + 3)] = out[(r, s)];
+        }
+        out[(r, r)] += across;
+        out[(r + 3, r + 3)] += across;
+        out[(r, r + 3)] = -across;
+        out[(r + 3, r)] = -across;
+    }
+    out
+}
+
 /// Which matrix an [`ElementMatrices`] assembles.
 #[derive(Debug, Clone, Copy)]
 pub(crate) enum Kind<'a> {
@@ -135,16 +181,24 @@ pub(crate) struct ElementMatrices<'a> {
     pub kind: Kind<'a>,
     /// Per-face factor of the stiffness (relative diffusivity D_f / D).
     pub diffusivity: &'a [f64],
+    /// Nodal quadrature of the zero-order integrals (the lumped variant).
+    pub lumped: bool,
 }
 
 impl ElementMatrices<'_> {
     fn matrix(&self, e: usize) -> Matrix6<f64> {
         let face = &self.faces[e];
-        match self.kind {
-            Kind::Mass => mass_of(face),
-            Kind::Stiffness => stiffness_of(face) * self.diffusivity[e],
-            Kind::Exchange(rates) => {
-                let p = face_mass(face.area);
+        match (self.kind, self.lumped) {
+            (Kind::Mass, false) => mass_of(face),
+            (Kind::Mass, true) => lumped_mass_of(face),
+            (Kind::Stiffness, false) => stiffness_of(face) * self.diffusivity[e],
+            (Kind::Stiffness, true) => lumped_stiffness_of(face) * self.diffusivity[e],
+            (Kind::Exchange(rates), lumped) => {
+                let p = if lumped {
+                    Matrix3::from_diagonal_element(face.area / 3.0)
+                } else {
+                    face_mass(face.area)
+                };
                 let [top, bottom] = rates[e];
                 let mut out = Matrix6::zeros();
                 out.fixed_view_mut::<3, 3>(0, 0).copy_from(&(top * p));

@@ -23,6 +23,11 @@
 //! the system stays SPD). Without sources ∫ m dV = 1ᵀ M m is conserved to
 //! round-off, since every row of K sums to zero.
 //!
+//! With [`MassMatrix::Lumped`] the zero-order integrals use nodal quadrature
+//! (see [`element`]): M is diagonal and the step obeys a discrete maximum
+//! principle on meshes without obtuse angles, at the price of a lower-order
+//! through-thickness profile. Conservation holds for both.
+//!
 //! The matrix has the fixed sparsity of the mesh: the pattern and faer's
 //! symbolic Cholesky analysis are built once; the numeric factorisation is
 //! redone only when Δt, the exchange coefficients or the rest state change.
@@ -39,6 +44,7 @@ use geom_common::TriMesh;
 use geom_common::assembly::{Assembler, HessianPattern, PsdProjection};
 use geom_common::linear_solver::SparseCholesky;
 use nalgebra::{Matrix2, Vector3};
+use serde::{Deserialize, Serialize};
 
 use crate::checks::{check_len, check_rest_metric};
 use crate::error::{Result, ShellError};
@@ -59,6 +65,18 @@ pub struct FaceAverages {
     pub bottom: Vec<f64>,
 }
 
+/// The mass matrix of the prism elements.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MassMatrix {
+    /// The Galerkin (consistent) $M_e = Z\otimes P$ of thesis eq. 2.5.
+    #[default]
+    Consistent,
+    /// Nodal quadrature of the zero-order terms of M, K and the exchange: m
+    /// stays ≥ 0 under non-negative sources on meshes without obtuse angles.
+    Lumped,
+}
+
 /// What the current factorisation was computed for.
 #[derive(Debug, Clone, PartialEq)]
 struct FactorKey {
@@ -76,6 +94,7 @@ pub struct Diffusion {
     coefficient: f64,
     /// Per-face D_f / D.
     diffusivity: Vec<f64>,
+    mass_matrix: MassMatrix,
     /// m⁺ for every vertex, then m⁻.
     values: Vec<f64>,
     /// ∫ ψ_d dV of every global unknown.
@@ -153,6 +172,7 @@ impl Diffusion {
             faces: &geometry,
             kind: Kind::Mass,
             diffusivity: &[],
+            lumped: false,
         };
         let pattern = HessianPattern::with_removed_dofs(&energy, 2 * nv, &removed);
         let cholesky = SparseCholesky::from_pattern(&pattern)?;
@@ -164,6 +184,7 @@ impl Diffusion {
             geometry,
             coefficient,
             diffusivity: vec![1.0; faces_len],
+            mass_matrix: MassMatrix::Consistent,
             values: vec![0.0; 2 * nv],
             volume_weights: Vec::new(),
             assembler: Assembler::new(pattern),
@@ -230,6 +251,18 @@ impl Diffusion {
         self.diffusivity.copy_from_slice(relative);
         self.rebuild_matrices();
         Ok(())
+    }
+
+    /// Chooses the consistent (default) or lumped mass matrix; the next step
+    /// refactors.
+    pub fn set_mass_matrix(&mut self, mass_matrix: MassMatrix) {
+        self.mass_matrix = mass_matrix;
+        self.rebuild_matrices();
+    }
+
+    /// The mass matrix in use.
+    pub fn mass_matrix(&self) -> MassMatrix {
+        self.mass_matrix
     }
 
     /// The per-face factors D_f / D (all 1 unless
@@ -418,6 +451,7 @@ impl Diffusion {
                 faces: &self.geometry,
                 kind,
                 diffusivity: &self.diffusivity,
+                lumped: self.mass_matrix == MassMatrix::Lumped,
             };
             self.assembler
                 .hessian_into(&energy, &self.zeros, PsdProjection::None, values);
@@ -441,6 +475,7 @@ impl Diffusion {
                 faces: &self.geometry,
                 kind: Kind::Exchange(&key.exchange),
                 diffusivity: &self.diffusivity,
+                lumped: self.mass_matrix == MassMatrix::Lumped,
             };
             self.assembler.hessian_into(
                 &energy,

@@ -1,5 +1,6 @@
 mod determinism;
 mod diffusion;
+mod diffusion_mass;
 mod director;
 mod dynamics;
 mod environment;
