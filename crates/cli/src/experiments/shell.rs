@@ -27,6 +27,7 @@ use rand::{Rng, SeedableRng};
 use serde_json::{Value, json};
 use shell_koiter::dynamics::{ShellOptions, ShellSimulation, StepReport};
 use shell_koiter::environment::EnvironmentalShell;
+use shell_koiter::ground::GroundPlane;
 use shell_koiter::growth::{self, RadialMetric, RestForms, StereographicSphere};
 use shell_koiter::rest_state::rest_forms_of;
 use shell_koiter::{KoiterShell, StVK};
@@ -108,6 +109,12 @@ pub fn run(
         } else {
             geom_common::assembly::PsdProjection::None
         },
+        solver: scene.solve.step_solver(),
+        ground: scene
+            .ground
+            .as_ref()
+            .map(|g| GroundPlane::try_new(Vector3::from(g.normal), g.height, g.stiffness))
+            .transpose()?,
     };
     let energy = KoiterShell::new(&mesh, rest, scene.normals)
         .with_bending_hessian(scene.solve.bending_hessian);

@@ -36,6 +36,38 @@ pub struct ShellScene {
     /// `[environment]`: moisture or heat that swells the rest state
     /// (dynamic solves only).
     pub environment: Option<Box<EnvironmentSpec>>,
+    /// `[ground]`: a ground plane enforced by penalty.
+    pub ground: Option<GroundSpec>,
+}
+
+/// `[ground]`: the plane n·x = height, vertices kept on the side n points
+/// to by the penalty (k/2) max(0, height − n·x)².
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct GroundSpec {
+    /// Height c of the plane along n (m).
+    #[serde(default)]
+    pub height: f64,
+    /// Normal n (any nonzero length).
+    #[serde(default = "z_axis")]
+    pub normal: [f64; 3],
+    /// Penalty stiffness k per vertex (N/m).
+    pub stiffness: f64,
+}
+
+fn z_axis() -> [f64; 3] {
+    [0.0, 0.0, 1.0]
+}
+
+/// `solve.solver`: the minimiser of each step or static solve.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SolverKind {
+    /// Newton with the sparse Cholesky.
+    #[default]
+    Newton,
+    /// L-BFGS (meshes too large to factor).
+    Lbfgs,
 }
 
 /// `[material]` of a shell: homogeneous thickness and St.Venant–Kirchhoff
@@ -121,6 +153,12 @@ pub struct SolveSpec {
     pub psd_projection: bool,
     /// Bending Hessian: "exact" or "gauss_newton" (thesis §2.5).
     pub bending_hessian: shell_koiter::BendingHessian,
+    /// "newton" or "lbfgs".
+    pub solver: SolverKind,
+    /// L-BFGS memory m (pairs).
+    pub lbfgs_memory: usize,
+    /// L-BFGS iterations per solve at most.
+    pub lbfgs_max_iterations: usize,
     /// Dynamic solves blend the rest forms linearly from the mesh's own
     /// (a⁰, b⁰) to the prescribed (ā, b̄) over this many seconds (0: the
     /// prescribed forms from the start).
@@ -143,9 +181,25 @@ impl Default for SolveSpec {
             step_relative_tolerance: 1e-6,
             psd_projection: false,
             bending_hessian: shell_koiter::BendingHessian::Exact,
+            solver: SolverKind::Newton,
+            lbfgs_memory: 10,
+            lbfgs_max_iterations: 10_000,
             rest_ramp_time: 0.0,
             perturbation: None,
             seed: 0,
+        }
+    }
+}
+
+impl SolveSpec {
+    /// The step solver these keys select (`lbfgs_memory` checked ≥ 1).
+    pub fn step_solver(&self) -> shell_koiter::step_solver::StepSolver {
+        match self.solver {
+            SolverKind::Newton => shell_koiter::step_solver::StepSolver::Newton,
+            SolverKind::Lbfgs => shell_koiter::step_solver::StepSolver::Lbfgs {
+                memory: std::num::NonZeroUsize::new(self.lbfgs_memory.max(1)).expect("≥ 1"),
+                max_iterations: self.lbfgs_max_iterations,
+            },
         }
     }
 }
@@ -220,6 +274,21 @@ impl ShellScene {
             bail!("key `solve.gravity` = {:?}: must be finite", s.gravity);
         }
         check::at_least("solve.max_iterations", s.max_iterations, 1)?;
+        check::at_least("solve.lbfgs_memory", s.lbfgs_memory, 1)?;
+        check::at_least("solve.lbfgs_max_iterations", s.lbfgs_max_iterations, 1)?;
+        if let Some(g) = &self.ground {
+            if !g.height.is_finite() {
+                bail!("key `ground.height` = {}: must be finite", g.height);
+            }
+            let norm = g.normal.iter().map(|c| c * c).sum::<f64>().sqrt();
+            if !(norm.is_finite() && norm > 0.0) {
+                bail!(
+                    "key `ground.normal` = {:?}: must be a non-zero vector",
+                    g.normal
+                );
+            }
+            check::positive("ground.stiffness", g.stiffness)?;
+        }
         check::positive("solve.gradient_tolerance", s.gradient_tolerance)?;
         check::in_half_open(
             "solve.step_relative_tolerance",
@@ -304,5 +373,67 @@ impl ShellScene {
             }
         }
         Ok(Geometry::Mesh(Box::new(mesh)))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const BASE: &str = r#"
+[mesh]
+type = "grid"
+width = 1.0
+height = 1.0
+nx = 4
+ny = 4
+
+[material]
+thickness = 0.01
+young = 1e5
+poisson = 0.3
+density = 100.0
+"#;
+
+    fn parse(extra: &str) -> Result<ShellScene> {
+        let scene: ShellScene = toml::from_str(&format!("{BASE}{extra}"))?;
+        scene.check()?;
+        Ok(scene)
+    }
+
+    #[test]
+    fn solver_ground_and_mass_keys_parse() {
+        let scene = parse(
+            "[solve]\nsolver = \"lbfgs\"\nlbfgs_memory = 7\n\
+             [ground]\nheight = -0.5\nstiffness = 1e3\n",
+        )
+        .unwrap();
+        assert_eq!(
+            scene.solve.step_solver(),
+            shell_koiter::step_solver::StepSolver::Lbfgs {
+                memory: std::num::NonZeroUsize::new(7).unwrap(),
+                max_iterations: 10_000,
+            }
+        );
+        let ground = scene.ground.unwrap();
+        assert_eq!((ground.height, ground.normal), (-0.5, [0.0, 0.0, 1.0]));
+        let defaults = parse("").unwrap();
+        assert_eq!(
+            defaults.solve.step_solver(),
+            shell_koiter::step_solver::StepSolver::Newton
+        );
+        assert!(defaults.ground.is_none());
+    }
+
+    #[test]
+    fn bad_solver_and_ground_keys_name_the_key() {
+        let err = |extra: &str| format!("{:#}", parse(extra).unwrap_err());
+        assert!(err("[solve]\nsolver = \"cg\"\n").contains("unknown variant `cg`"));
+        assert!(err("[solve]\nlbfgs_memory = 0\n").contains("solve.lbfgs_memory"));
+        assert!(err("[ground]\nstiffness = 0.0\n").contains("ground.stiffness"));
+        assert!(
+            err("[ground]\nstiffness = 1.0\nnormal = [0.0, 0.0, 0.0]\n").contains("ground.normal")
+        );
+        assert!(err("[ground]\nheight = 1.0\n").contains("stiffness"));
     }
 }

@@ -209,6 +209,7 @@ pub fn build(
     let mut diffusion =
         Diffusion::from_forms(mesh, reference.a_bar(), &fields.thickness, spec.diffusion)?;
     diffusion.set_relative_diffusivity(&fields.diffusivity)?;
+    diffusion.set_mass_matrix(spec.mass);
     let nv = mesh.num_vertices();
     diffusion.set_values(&vec![spec.initial_top; nv], &vec![spec.initial_bottom; nv])?;
     let laws = fields

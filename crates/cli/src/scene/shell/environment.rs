@@ -17,6 +17,9 @@ pub struct EnvironmentSpec {
     pub quantity: Quantity,
     /// Diffusion coefficient D (m²/s).
     pub diffusion: f64,
+    /// Prism mass matrix: "consistent" (default) or "lumped".
+    #[serde(default)]
+    pub mass: shell_koiter::diffusion::MassMatrix,
     /// Initial m⁺ (top face, the side of the face normals).
     #[serde(default)]
     pub initial_top: f64,

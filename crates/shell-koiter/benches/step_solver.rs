@@ -1,0 +1,74 @@
+//! Time per implicit Euler step, Newton against L-BFGS, on a cantilever of
+//! about 100k faces falling under gravity: a 1 m square (h = 1 mm,
+//! E = 10⁶, ν = 0.3, ρ = 1000), its x = 0 edge pinned, Δt = 1 ms, each step
+//! solved to 10⁻⁶ of its starting gradient norm. Steps follow each other
+//! (the plate keeps falling), so consecutive samples see similar states.
+//! The iteration counts of the first step are printed.
+
+use std::num::NonZeroUsize;
+
+use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
+use geom_common::generators::{self, DiagonalPattern};
+use nalgebra::Vector3;
+use shell_koiter::dynamics::{ShellOptions, ShellSimulation};
+use shell_koiter::step_solver::StepSolver;
+use shell_koiter::{KoiterShell, MidEdgeNormals, ShellRestState, StVK};
+
+const FACES: usize = 100_000;
+
+fn cantilever(solver: StepSolver) -> ShellSimulation {
+    let n = ((FACES / 2) as f64).sqrt().round() as usize;
+    let mesh = generators::grid(1.0, 1.0, n, n, DiagonalPattern::Fixed).unwrap();
+    let rest = ShellRestState::from_rest_mesh(
+        &mesh,
+        MidEdgeNormals::AreaWeighted,
+        1e-3,
+        StVK::new(1e6, 0.3),
+    )
+    .unwrap();
+    let pinned: Vec<usize> = (0..mesh.num_vertices())
+        .filter(|&v| mesh.positions()[v].x == 0.0)
+        .collect();
+    let energy = KoiterShell::new(&mesh, rest, MidEdgeNormals::AreaWeighted);
+    let options = ShellOptions {
+        gravity: Vector3::new(0.0, 0.0, -9.81),
+        solver,
+        ..ShellOptions::default()
+    };
+    let x = mesh.flat_positions();
+    ShellSimulation::try_new(mesh, energy, x, &pinned, options).unwrap()
+}
+
+fn solvers() -> [(&'static str, StepSolver); 2] {
+    [
+        ("newton", StepSolver::Newton),
+        (
+            "lbfgs",
+            StepSolver::Lbfgs {
+                memory: NonZeroUsize::new(10).unwrap(),
+                max_iterations: 5_000,
+            },
+        ),
+    ]
+}
+
+fn time_step(c: &mut Criterion) {
+    let dt = 1e-3;
+    let mut group = c.benchmark_group("shell_time_step_100k_faces");
+    group.sample_size(10);
+    for (name, solver) in solvers() {
+        let mut sim = cantilever(solver);
+        let first = sim.step(dt).unwrap();
+        eprintln!(
+            "{name}: first step {} iterations, {} line-search halvings, ‖∇Φ‖ = {:.2e}",
+            first.newton.iterations, first.newton.line_search_steps, first.newton.gradient_norm
+        );
+        group.bench_function(BenchmarkId::new(name, sim.mesh().num_faces()), |b| {
+            b.iter(|| sim.step(dt).unwrap())
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, time_step);
+criterion_main!(benches);
