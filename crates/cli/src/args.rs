@@ -128,6 +128,13 @@ pub enum Command {
         #[command(subcommand)]
         command: MeshCommand,
     },
+    /// Virtual elastic objects: generate the bar benchmark, learn a Lamé
+    /// field, re-simulate, warp sample points.
+    Veo {
+        /// What to do.
+        #[command(subcommand)]
+        command: crate::veo_cmd::VeoCommand,
+    },
     /// Performance measurements.
     Bench {
         /// Which solver to measure.

@@ -14,6 +14,7 @@ mod run;
 mod scene;
 mod shell_energy;
 mod sweep;
+mod veo_cmd;
 
 use std::process::ExitCode;
 
@@ -84,6 +85,7 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
             command: ShellCommand::Energy(args),
         } => shell_energy::shell_energy(&args),
         Command::Bench { command } => bench::run(&command),
+        Command::Veo { command } => veo_cmd::run(&command),
     }
 }
 

@@ -46,11 +46,24 @@ pub fn run(
     overrides: &[String],
     record: &RecordOptions,
 ) -> Result<ExitCode> {
+    record.check()?;
+    let loaded = scene::load(path, overrides)?;
+    run_loaded(path, &loaded, out, force, record)
+}
+
+/// `dreb run` of a scene already loaded (`path` names where it came from):
+/// also behind `dreb veo learn` and `dreb veo simulate`.
+pub fn run_loaded(
+    path: &Path,
+    loaded: &LoadedScene,
+    out: Option<&Path>,
+    force: bool,
+    record: &RecordOptions,
+) -> Result<ExitCode> {
     let started = SystemTime::now();
     let clock = Instant::now();
     record.check()?;
     let interrupt = Interrupt::install();
-    let loaded = scene::load(path, overrides)?;
     let out = match out {
         Some(dir) => dir.to_path_buf(),
         None => default_run_dir(&loaded.name, started),
@@ -64,7 +77,7 @@ pub fn run(
     let mut rrd = None;
     let outcome = loaded.scene.load_geometry().and_then(|g| {
         geometry = Some(GeometrySummary::of(&g));
-        let mut recording = open_recording(record, &out, &loaded, &g)?;
+        let mut recording = open_recording(record, &out, loaded, &g)?;
         rrd = recording.rrd().map(Path::to_path_buf);
         let solved = solve(&loaded.scene, g, &out, &mut recording, &interrupt);
         // Close the files also when the solve failed: they show how far it got.
@@ -156,10 +169,7 @@ fn solve(
             };
             crate::experiments::isometry::run(s, *mesh, out, recording, interrupt)
         }
-        Scene::Veo(_) => bail!(
-            "the `veo` solver (veo-quasistatic) is not built yet: `dreb validate` checks this \
-             scene, `dreb run` will run it once the solver lands"
-        ),
+        Scene::Veo(s) => crate::experiments::veo::run(s, out, recording, interrupt),
     }
 }
 

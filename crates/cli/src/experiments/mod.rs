@@ -2,3 +2,4 @@
 
 pub mod isometry;
 pub mod shell;
+pub mod veo;

@@ -15,7 +15,7 @@ mod geometry;
 pub mod isometry;
 pub mod shell;
 mod time;
-mod veo;
+pub mod veo;
 
 use std::path::{Path, PathBuf};
 
