@@ -1,0 +1,385 @@
+//! `dreb run` on veo scenes and `dreb veo generate|learn|simulate|warp` on a
+//! tiny clamped bar (40 mm spacing, 24 points, 4 load cases).
+
+use std::path::{Path, PathBuf};
+
+use dreb_tests::{Output, dreb, run_report, test_scene};
+
+fn path(p: &Path) -> &str {
+    p.to_str().expect("UTF-8 path")
+}
+
+/// `dreb veo generate` of the tiny bar into `dir/data`.
+fn generate(dir: &Path) -> PathBuf {
+    let data = dir.join("data");
+    dreb(&[
+        "veo",
+        "generate",
+        path(&test_scene("veo_bar_tiny.toml")),
+        "--out",
+        path(&data),
+    ])
+    .expect_code(0);
+    data
+}
+
+/// The vertices of a PLY file (ASCII or binary little endian, `double` or
+/// `float` properties only) as rows of its properties, with their names.
+fn read_ply(file: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
+    let bytes = std::fs::read(file).unwrap();
+    let end = b"end_header\n";
+    let at = bytes
+        .windows(end.len())
+        .position(|w| w == end)
+        .expect("a PLY header");
+    let header = std::str::from_utf8(&bytes[..at]).unwrap();
+    let mut count = 0;
+    let mut names = Vec::new();
+    let mut sizes = Vec::new();
+    let binary = header.contains("binary_little_endian");
+    for line in header.lines() {
+        let words: Vec<&str> = line.split_whitespace().collect();
+        match words.as_slice() {
+            ["element", "vertex", n] => count = n.parse().unwrap(),
+            ["property", ty, name] => {
+                names.push(name.to_string());
+                sizes.push(if *ty == "double" { 8 } else { 4 });
+            }
+            _ => {}
+        }
+    }
+    let body = &bytes[at + end.len()..];
+    let rows = if binary {
+        let mut offset = 0;
+        (0..count)
+            .map(|_| {
+                sizes
+                    .iter()
+                    .map(|&s| {
+                        let v = if s == 8 {
+                            f64::from_le_bytes(body[offset..offset + 8].try_into().unwrap())
+                        } else {
+                            f32::from_le_bytes(body[offset..offset + 4].try_into().unwrap()) as f64
+                        };
+                        offset += s;
+                        v
+                    })
+                    .collect()
+            })
+            .collect()
+    } else {
+        std::str::from_utf8(body)
+            .unwrap()
+            .lines()
+            .take(count)
+            .map(|l| l.split_whitespace().map(|v| v.parse().unwrap()).collect())
+            .collect()
+    };
+    (names, rows)
+}
+
+/// Positions (x, y, z) of a PLY point cloud.
+fn positions(file: &Path) -> Vec<[f64; 3]> {
+    let (names, rows) = read_ply(file);
+    let column = |n: &str| names.iter().position(|m| m == n).unwrap();
+    let (x, y, z) = (column("x"), column("y"), column("z"));
+    rows.iter().map(|r| [r[x], r[y], r[z]]).collect()
+}
+
+/// A binary PLY point cloud with only x y z (the PLY reader takes NaN in
+/// binary files only).
+fn write_ply(file: &Path, points: &[[f64; 3]]) {
+    let mut bytes = format!(
+        "ply\nformat binary_little_endian 1.0\nelement vertex {}\nproperty double x\n\
+         property double y\nproperty double z\nend_header\n",
+        points.len()
+    )
+    .into_bytes();
+    for p in points {
+        for c in p {
+            bytes.extend(c.to_le_bytes());
+        }
+    }
+    std::fs::write(file, bytes).unwrap();
+}
+
+fn losses(fit: &serde_json::Value) -> Vec<f64> {
+    fit["loss_history"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect()
+}
+
+fn expect_error(out: &Output, needles: &[&str]) {
+    out.expect_code(1);
+    for n in needles {
+        assert!(out.stderr.contains(n), "`{n}` not in:\n{}", out.stderr);
+    }
+}
+
+#[test]
+fn run_learns_the_bar_and_reports_table_4_1() {
+    let dir = tempfile::tempdir().unwrap();
+    let report = run_report(
+        &test_scene("veo_bar_tiny.toml"),
+        dir.path(),
+        &["--record", "mcap"],
+        &[],
+    );
+    assert_eq!(report["status"], "completed", "{report}");
+    let result = &report["result"];
+    assert_eq!(result["data"]["points"], 24, "{result}");
+    assert_eq!(result["data"]["train"], 3);
+    assert_eq!(result["data"]["test"], 1);
+    for fit in ["homogeneous", "learning"] {
+        let l = losses(&result[fit]);
+        assert!(l.len() == 4 && l[3] < l[0], "{fit}: {l:?}");
+    }
+    // The homogeneous fit starts at E = 30 kPa and moves towards the base
+    // 50 kPa of the ground truth.
+    let young = result["homogeneous"]["young"].as_f64().unwrap();
+    assert!(young > 35e3 && young < 60e3, "{young}");
+    // Any fit explains the test frame better than the rest shape.
+    let table = &result["table_4_1"];
+    let average = |k: &str| table[k]["average"].as_f64().unwrap();
+    assert!(average("learned") < 0.5 * average("rest"), "{table}");
+    assert!(average("homogeneous") < 0.5 * average("rest"), "{table}");
+    for file in [
+        "learned.ply",
+        "homogeneous.ply",
+        "recording.mcap",
+        "data/sequence.json",
+        "data/reference.ply",
+        "data/ground_truth.ply",
+        "data/frame_0003.ply",
+    ] {
+        assert!(dir.path().join(file).exists(), "{file}");
+    }
+    // The learned field carries μ and λ per point.
+    let (names, rows) = read_ply(&dir.path().join("learned.ply"));
+    assert!(names.iter().any(|n| n == "mu") && names.iter().any(|n| n == "lambda"));
+    assert_eq!(rows.len(), 24);
+    // `dreb plot` draws the loss curve from the recording.
+    dreb(&["plot", path(dir.path())]).expect_code(0);
+    assert!(dir.path().join("plots/loss.png").exists());
+}
+
+#[test]
+fn generate_then_learn_writes_the_field_and_a_falling_loss() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = generate(dir.path());
+    let manifest: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(data.join("sequence.json")).unwrap())
+            .unwrap();
+    assert_eq!(manifest["frames"].as_array().unwrap().len(), 4);
+    // The clamped layer x = 0 (4 points) has attraction targets.
+    let (names, rows) = read_ply(&data.join("frame_0000.ply"));
+    let attached = names.iter().position(|n| n == "attached").unwrap();
+    assert_eq!(rows.iter().filter(|r| r[attached] == 1.0).count(), 4);
+
+    let run = dir.path().join("run");
+    dreb(&[
+        "veo",
+        "learn",
+        "--data",
+        path(&data),
+        "--epochs",
+        "3",
+        "--homogeneous-epochs",
+        "0",
+        "--young",
+        "4e4",
+        "--out",
+        path(&run),
+        "--record",
+        "mcap",
+    ])
+    .expect_code(0);
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("report.json")).unwrap()).unwrap();
+    let l = losses(&report["result"]["learning"]);
+    assert!(l.windows(2).all(|w| w[1] < w[0]), "{l:?}");
+    assert!(report["result"]["homogeneous"].is_null());
+    assert!(run.join("learned.ply").exists() && run.join("recording.mcap").exists());
+}
+
+#[test]
+fn a_pressed_sphere_pushes_the_points_out() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = generate(dir.path());
+    let run = dir.path().join("press");
+    dreb(&[
+        "veo",
+        "simulate",
+        "--scene",
+        path(&test_scene("veo_press_tiny.toml")),
+        "--object",
+        path(&data.join("ground_truth.ply")),
+        "--out",
+        path(&run),
+        "--record",
+        "mcap",
+    ])
+    .expect_code(0);
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("report.json")).unwrap()).unwrap();
+    let contact = &report["result"]["analysis"]["contacts"][0];
+    // The sphere ends 4.6 mm deep in the rest cloud; the penalty (α_c =
+    // 10⁹ Pa/m) leaves the points less than 0.1 mm inside it.
+    assert!(
+        contact["min_distance_rest"].as_f64().unwrap() < -4e-3,
+        "{contact}"
+    );
+    assert!(
+        contact["min_distance"].as_f64().unwrap() > -1e-4,
+        "{contact}"
+    );
+    assert_eq!(report["result"]["solver"]["steps_done"], 3);
+    assert_eq!(positions(&run.join("final.ply")).len(), 24);
+}
+
+#[test]
+fn warp_maps_frames_back_to_the_reference() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = generate(dir.path());
+    let reference = positions(&data.join("reference.ply"));
+    let queries: Vec<[f64; 3]> = vec![[0.05, 0.0, 0.0], [0.11, 0.013, -0.007], [0.3, 0.1, 0.1]];
+    let query_file = dir.path().join("queries.ply");
+    write_ply(&query_file, &queries);
+
+    // Undeformed: the identity.
+    let out = dir.path().join("warped.ply");
+    dreb(&[
+        "veo",
+        "warp",
+        "--object",
+        path(&data),
+        "--deformed",
+        path(&data.join("reference.ply")),
+        "--points",
+        path(&query_file),
+        "--out",
+        path(&out),
+    ])
+    .expect_code(0);
+    assert_eq!(positions(&out), queries);
+
+    // A deformed frame's own points map exactly onto their reference points.
+    let frame = data.join("frame_0002.ply");
+    dreb(&[
+        "veo",
+        "warp",
+        "--object",
+        path(&data),
+        "--deformed",
+        path(&frame),
+        "--points",
+        path(&frame),
+        "--out",
+        path(&out),
+    ])
+    .expect_code(0);
+    let warped = positions(&out);
+    for (w, r) in warped.iter().zip(&reference) {
+        for c in 0..3 {
+            assert!((w[c] - r[c]).abs() < 1e-12, "{w:?} vs {r:?}");
+        }
+    }
+}
+
+#[test]
+fn bad_inputs_are_named_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let missing = dir.path().join("nowhere");
+    let run = dir.path().join("run");
+    expect_error(
+        &dreb(&[
+            "veo",
+            "learn",
+            "--data",
+            path(&missing),
+            "--out",
+            path(&run),
+        ]),
+        &["data folder", "does not exist"],
+    );
+
+    let data = generate(dir.path());
+    let learn = |data: &Path| {
+        dreb(&[
+            "veo",
+            "learn",
+            "--data",
+            path(data),
+            "--out",
+            path(&run),
+            "--force",
+            "--record",
+            "none",
+        ])
+    };
+    // A frame with fewer points than P₀.
+    let frame = data.join("frame_0001.ply");
+    let original = std::fs::read(&frame).unwrap();
+    write_ply(&frame, &[[0.0; 3]; 3]);
+    expect_error(&learn(&data), &["frame 1 has 3 points", "P₀ has 24"]);
+    // A NaN position.
+    let mut points = vec![[0.0; 3]; 24];
+    points[5] = [f64::NAN, 0.0, 0.0];
+    write_ply(&frame, &points);
+    expect_error(&learn(&data), &["frame 1", "point 5", "not finite"]);
+    std::fs::write(&frame, original).unwrap();
+    // A missing frame file.
+    std::fs::remove_file(data.join("frame_0002.ply")).unwrap();
+    expect_error(&learn(&data), &["frame_0002.ply"]);
+
+    // Unknown keys, with their key path.
+    let scene = dir.path().join("typo.toml");
+    std::fs::write(
+        &scene,
+        "kind = \"veo\"\ntask = \"learn\"\n[bar]\nspacng = 0.04\n",
+    )
+    .unwrap();
+    expect_error(
+        &dreb(&["validate", path(&scene)]),
+        &["key `bar.spacng`", "unknown field `spacng`"],
+    );
+    // A task without a source, and one with two.
+    std::fs::write(&scene, "kind = \"veo\"\ntask = \"learn\"\n").unwrap();
+    expect_error(
+        &dreb(&["validate", path(&scene)]),
+        &["needs exactly one of data, bar"],
+    );
+    // A spacing that does not divide the bar.
+    expect_error(
+        &dreb(&[
+            "veo",
+            "generate",
+            "--spacing",
+            "0.03",
+            "--out",
+            path(&dir.path().join("bad")),
+        ]),
+        &["spacing", "whole intervals"],
+    );
+    // Warp with a deformed cloud of the wrong size.
+    let small = dir.path().join("small.ply");
+    write_ply(&small, &[[0.0; 3]; 3]);
+    expect_error(
+        &dreb(&[
+            "veo",
+            "warp",
+            "--object",
+            path(&data),
+            "--deformed",
+            path(&small),
+            "--points",
+            path(&small),
+            "--out",
+            path(&dir.path().join("w.ply")),
+        ]),
+        &["deformed", "3 entries, expected 24"],
+    );
+}
