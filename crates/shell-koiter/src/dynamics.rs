@@ -15,6 +15,21 @@
 //! (a − aⁿ)/Δt and (b − bⁿ)/Δt in the metric of the previous step, so it is
 //! a Koiter energy whose "rest" forms are (aⁿ, bⁿ), scaled per face by
 //! (η/(E Δt)) √(det ā / det aⁿ); it is built that way.
+//!
+//! ## Shape operators and director angles
+//! Every [`ShapeOperator`] of [`KoiterShell`] runs here. With a director
+//! operator the unknowns are the vertex positions and one angle per edge
+//! ([`KoiterShell::num_dofs`]): the angles have no mass and no velocity, so
+//! Φ is minimised jointly over both (the angles enter the Hessian pattern
+//! through the face stencils), pins remove position DOFs only, and each
+//! step starts from the previous angles. The damping forms (aⁿ, bⁿ) are
+//! measured with the same operator, at the previous angles.
+//!
+//! ## Time-step control
+//! With [`ShellOptions::max_step_halvings`] > 0, a step whose Newton solve
+//! fails is retried as two steps of half the length, recursively, down to
+//! Δt/2^k; [`ShellSimulation::step_with`] lets the caller update the rest
+//! state at the end time of every sub-step (a growth ramp).
 
 use geom_common::TriMesh;
 use geom_common::assembly::{Assembler, ElementEnergy, HessianPattern, PsdProjection};
@@ -22,9 +37,9 @@ use geom_common::newton::{Newton, NewtonOptions, NewtonReport, Objective};
 use nalgebra::{DMatrixViewMut, Matrix2, Vector3};
 
 use crate::error::{Result, ShellError};
-use crate::koiter_energy::KoiterShell;
+use crate::koiter_energy::{KoiterShell, ShapeOperator};
 use crate::material::StVK;
-use crate::rest_state::{ShellRestState, rest_forms_of};
+use crate::rest_state::ShellRestState;
 
 /// Lumped vertex masses λᵢ = Σ_{f∋i} ρ h_f √det ā_f / 6 (thesis §2.3,
 /// "Mass Matrix").
@@ -56,6 +71,9 @@ pub struct ShellOptions {
     /// Per-element projection of the Hessian to positive semi-definite
     /// (off by default: exact Hessian with the diagonal-shift fallback).
     pub projection: PsdProjection,
+    /// How many times a failed time step may be halved and retried
+    /// (0: a failed Newton solve fails the step).
+    pub max_step_halvings: usize,
 }
 
 impl Default for ShellOptions {
@@ -69,6 +87,7 @@ impl Default for ShellOptions {
             newton: NewtonOptions::default(),
             step_relative_tolerance: 1e-6,
             projection: PsdProjection::None,
+            max_step_halvings: 0,
         }
     }
 }
@@ -84,14 +103,20 @@ pub struct StepReport {
     pub bending: f64,
     /// Kinetic energy at the end of the step.
     pub kinetic: f64,
+    /// Sub-steps the step took (1 unless it was halved).
+    pub substeps: usize,
+    /// Shortest sub-step length (the step's Δt unless it was halved).
+    pub min_dt: f64,
 }
 
-/// A shell in motion: positions, velocities, rest state, pins.
+/// A shell in motion: positions (and director angles), velocities, rest
+/// state, pins.
 pub struct ShellSimulation {
     mesh: TriMesh,
     elastic: KoiterShell,
     inertia: Inertia,
-    positions: Vec<f64>,
+    /// The global DOFs of [`KoiterShell`]: positions, then angles.
+    dofs: Vec<f64>,
     velocities: Vec<f64>,
     assembler: Assembler,
     newton: Newton,
@@ -101,7 +126,8 @@ pub struct ShellSimulation {
 
 impl ShellSimulation {
     /// A shell at rest in `initial` positions (flat `[x₀, y₀, z₀, …]`), with
-    /// the vertices in `pinned` held where they start.
+    /// the vertices in `pinned` held where they start. A director shell
+    /// starts with zero angles (every director bisects its two faces).
     pub fn try_new(
         mesh: TriMesh,
         elastic: KoiterShell,
@@ -110,15 +136,6 @@ impl ShellSimulation {
         options: ShellOptions,
     ) -> Result<Self> {
         let n = mesh.num_vertices();
-        if elastic.normals().is_none() {
-            // The director angles would need zero-mass DOFs in the step
-            // solves and in the damping forms; not built yet.
-            return Err(ShellError::InvalidParameter {
-                name: "shape_operator".into(),
-                value: 0.0,
-                reason: "dynamics supports the averaged mid-edge operator only",
-            });
-        }
         if initial.len() != 3 * n {
             return Err(ShellError::FieldLength {
                 name: "initial positions".into(),
@@ -159,14 +176,14 @@ impl ShellSimulation {
             damping: None,
             inertia: &inertia,
         };
-        let pattern = HessianPattern::with_removed_dofs(&step, 3 * n, &removed);
+        let pattern = HessianPattern::with_removed_dofs(&step, elastic.num_dofs(), &removed);
         let newton = Newton::new(&pattern)?;
         Ok(Self {
             mesh,
-            elastic,
             inertia,
             velocities: vec![0.0; initial.len()],
-            positions: initial,
+            dofs: elastic.initial_dofs(&initial),
+            elastic,
             assembler: Assembler::new(pattern),
             newton,
             options,
@@ -176,7 +193,18 @@ impl ShellSimulation {
 
     /// Current positions, flat.
     pub fn positions(&self) -> &[f64] {
-        &self.positions
+        &self.dofs[..self.velocities.len()]
+    }
+
+    /// Current director angles, one per edge (empty unless the shape
+    /// operator has them).
+    pub fn angles(&self) -> &[f64] {
+        &self.dofs[self.velocities.len()..]
+    }
+
+    /// All DOFs (positions, then angles), as [`KoiterShell`] takes them.
+    pub fn dofs(&self) -> &[f64] {
+        &self.dofs
     }
 
     /// Current velocities, flat.
@@ -214,17 +242,76 @@ impl ShellSimulation {
         self.elastic.set_rest_state(rest);
     }
 
-    /// One implicit Euler step of length `dt`.
+    /// One implicit Euler step of length `dt` (halved and retried on failure
+    /// up to [`ShellOptions::max_step_halvings`] times).
     pub fn step(&mut self, dt: f64) -> Result<StepReport> {
+        self.step_with(dt, |_, _| Ok(()))
+    }
+
+    /// One time step of length `dt` that calls `prepare(self, t)` before
+    /// every (sub-)step attempt ending at time `t`, to set the rest state
+    /// there. A failed attempt leaves positions, velocities and time
+    /// untouched; with halvings left it is replaced by two half steps. If
+    /// the step fails, the simulation stays at the last sub-step that
+    /// succeeded, with `prepare` called at that time, and the Newton error is
+    /// returned.
+    pub fn step_with<F>(&mut self, dt: f64, mut prepare: F) -> Result<StepReport>
+    where
+        F: FnMut(&mut Self, f64) -> Result<()>,
+    {
+        let mut total: Option<StepReport> = None;
+        let halvings = self.options.max_step_halvings;
+        if let Err(e) = self.advance(dt, halvings, &mut prepare, &mut total) {
+            let now = self.time;
+            prepare(self, now)?;
+            return Err(e);
+        }
+        Ok(total.expect("a successful step has a sub-step"))
+    }
+
+    /// Advances by `dt`, as one implicit Euler step or, if that fails and
+    /// `halvings` > 0, as two halves; accumulates the reports in `total`.
+    fn advance<F>(
+        &mut self,
+        dt: f64,
+        halvings: usize,
+        prepare: &mut F,
+        total: &mut Option<StepReport>,
+    ) -> Result<()>
+    where
+        F: FnMut(&mut Self, f64) -> Result<()>,
+    {
+        let end = self.time + dt;
+        prepare(self, end)?;
+        match self.implicit_euler(dt) {
+            Ok(report) => {
+                *total = Some(match total.take() {
+                    None => report,
+                    Some(before) => merged(before, report),
+                });
+                Ok(())
+            }
+            Err(ShellError::Geom(_)) if halvings > 0 => {
+                self.advance(0.5 * dt, halvings - 1, prepare, total)?;
+                self.advance(0.5 * dt, halvings - 1, prepare, total)
+            }
+            Err(e) => Err(e),
+        }
+    }
+
+    /// One implicit Euler step of length `dt`, committed only if its Newton
+    /// solve succeeds.
+    fn implicit_euler(&mut self, dt: f64) -> Result<StepReport> {
         let damping = self.damping_energy(dt)?;
-        let start = self.positions.clone();
+        let start = self.positions().to_vec();
         for (i, t) in self.inertia.target.iter_mut().enumerate() {
             *t = start[i] + dt * self.velocities[i];
         }
         self.inertia.inv_dt2 = 1.0 / (dt * dt);
-        // Pinned DOFs are removed from the system; they keep their value.
-        let mut x = start.clone();
-        for (i, xi) in x.iter_mut().enumerate() {
+        // Pinned DOFs are removed from the system and keep their value; the
+        // angles start from the previous step's.
+        let mut x = self.dofs.clone();
+        for (i, xi) in x.iter_mut().enumerate().take(start.len()) {
             if self.assembler.pattern().reduced_index(i).is_some() {
                 *xi = self.inertia.target[i];
             }
@@ -235,28 +322,30 @@ impl ShellSimulation {
             newton.gradient_scale = self.free_gradient_norm(&x, damping.as_ref());
         }
         let report = self.minimize(&mut x, damping.as_ref(), &newton)?;
-        for i in 0..x.len() {
-            self.velocities[i] = (x[i] - start[i]) / dt;
+        for (i, v) in self.velocities.iter_mut().enumerate() {
+            *v = (x[i] - start[i]) / dt;
         }
-        self.positions = x;
+        self.dofs = x;
         self.time += dt;
-        Ok(self.report(report))
+        let mut report = self.report(report);
+        report.min_dt = dt;
+        Ok(report)
     }
 
     /// Static equilibrium of elastic energy and gravity (no inertia, no
     /// damping), from the current positions; velocities are zeroed.
     pub fn solve_static(&mut self) -> Result<StepReport> {
         self.inertia.inv_dt2 = 0.0;
-        let mut x = self.positions.clone();
+        let mut x = self.dofs.clone();
         let newton = self.options.newton;
         let report = self.minimize(&mut x, None, &newton)?;
-        self.positions = x;
+        self.dofs = x;
         self.velocities.iter_mut().for_each(|v| *v = 0.0);
         Ok(self.report(report))
     }
 
     fn report(&self, newton: NewtonReport) -> StepReport {
-        let (stretching, bending) = self.elastic.energies(&self.positions);
+        let (stretching, bending) = self.elastic.energies(&self.dofs);
         let kinetic = 0.5
             * self
                 .velocities
@@ -269,6 +358,8 @@ impl ShellSimulation {
             stretching,
             bending,
             kinetic,
+            substeps: 1,
+            min_dt: 0.0,
         }
     }
 
@@ -309,21 +400,16 @@ impl ShellSimulation {
         Ok(self.newton.minimize(&mut objective, x, newton)?)
     }
 
-    /// The damping energy for a step of length `dt` from the current state.
+    /// The damping energy for a step of length `dt` from the current state:
+    /// a copy of the elastic energy (same operator and stencils) whose rest
+    /// forms are the current (aⁿ, bⁿ) and whose moduli are scaled per face by
+    /// (η/(E Δt)) √(det ā / det aⁿ).
     fn damping_energy(&self, dt: f64) -> Result<Option<KoiterShell>> {
         let tau = self.options.damping_time;
         if tau <= 0.0 {
             return Ok(None);
         }
-        let mut current = self.mesh.clone();
-        let positions: Vec<Vector3<f64>> = self
-            .positions
-            .chunks_exact(3)
-            .map(|c| Vector3::new(c[0], c[1], c[2]))
-            .collect();
-        current.set_positions(positions)?;
-        let (a_prev, b_prev): (Vec<Matrix2<f64>>, Vec<Matrix2<f64>>) =
-            rest_forms_of(&current, self.normals());
+        let (a_prev, b_elastic) = self.elastic.forms_at(&self.dofs);
         let rest = self.elastic.rest_state();
         let material: Vec<StVK> = (0..rest.num_faces())
             .map(|f| {
@@ -336,16 +422,44 @@ impl ShellSimulation {
                 }
             })
             .collect();
-        let thickness = (0..rest.num_faces()).map(|f| rest.thickness(f)).collect();
-        let state = ShellRestState::try_new(a_prev, b_prev, thickness, material)?;
-        Ok(Some(KoiterShell::new(&self.mesh, state, self.normals())))
+        let thickness: Vec<f64> = (0..rest.num_faces()).map(|f| rest.thickness(f)).collect();
+        let mut damping = self.elastic.clone();
+        let b_prev = if damping.shape_operator() == ShapeOperator::Hinge {
+            // The hinge operator's b scales the hinge angles by rest heights
+            // of its own ā; measured with aⁿ, so that bⁿ is the damping
+            // shell's b at the current state.
+            let zero = vec![Matrix2::zeros(); a_prev.len()];
+            damping.set_rest_state(ShellRestState::try_new(
+                a_prev.clone(),
+                zero,
+                thickness.clone(),
+                material.clone(),
+            )?);
+            damping.forms_at(&self.dofs).1
+        } else {
+            b_elastic
+        };
+        damping.set_rest_state(ShellRestState::try_new(
+            a_prev, b_prev, thickness, material,
+        )?);
+        Ok(Some(damping))
     }
+}
 
-    /// The mid-edge normals of the averaged operator (checked in `try_new`).
-    fn normals(&self) -> crate::midedge::MidEdgeNormals {
-        self.elastic
-            .normals()
-            .expect("ShellSimulation holds an averaged mid-edge shell")
+/// The report of two consecutive sub-steps: the later one's state and
+/// Newton result, with the iteration counts summed.
+fn merged(before: StepReport, after: StepReport) -> StepReport {
+    let mut newton = after.newton;
+    newton.iterations += before.newton.iterations;
+    newton.line_search_steps += before.newton.line_search_steps;
+    newton.shifts_used += before.newton.shifts_used;
+    newton.factorisations += before.newton.factorisations;
+    newton.max_shift = newton.max_shift.max(before.newton.max_shift);
+    StepReport {
+        newton,
+        substeps: before.substeps + after.substeps,
+        min_dt: before.min_dt.min(after.min_dt),
+        ..after
     }
 }
 

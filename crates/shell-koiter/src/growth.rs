@@ -17,6 +17,7 @@
 //! | bilayer, piecewise-constant moisture | [`bilayer_swelling`] | §2.3 "Piecewise Constant Differential Swelling" |
 //! | anisotropic swelling along fibres | [`machine_direction_swelling`] | §2.3 "… with Machine Direction" |
 //! | per-face values from JSON | [`RestForms::from_json_str`], [`RestForms::read_json`] | §2.3 (ā any SPD matrix) |
+//! | a ramp between two rest states, linear or in log-metric | [`RestForms::interpolate`] | — |
 //!
 //! ## Through-thickness model
 //! Offsetting the midsurface r by z along its normal n̂ gives the metric
@@ -60,6 +61,7 @@ use crate::checks::{
 use crate::error::{Result, ShellError};
 use crate::fundamental_forms::first_fundamental_form;
 use crate::material::StVK;
+use crate::koiter_energy::ShapeOperator;
 use crate::midedge::MidEdgeNormals;
 use crate::rest_state::{ShellRestState, rest_forms_of};
 
@@ -106,6 +108,69 @@ impl RestForms {
     /// a mid-edge normal undefined).
     pub fn no_growth(mesh: &TriMesh, normals: MidEdgeNormals) -> Result<Self> {
         let (a0, b0) = rest_forms_of(mesh, normals);
+        Self::try_new(a0, b0)
+    }
+
+    /// The rest forms a fraction `w` ∈ [0, 1] of the way from `self` to
+    /// `target`, face by face: a growth ramp (w = 0 gives `self`, w = 1
+    /// `target`).
+    ///
+    /// - [`RestInterpolation::Linear`]: ā_w = (1 − w)ā₀ + wā₁,
+    ///   b̄_w = (1 − w)b̄₀ + wb̄₁.
+    /// - [`RestInterpolation::Log`]: the geodesic of SPD matrices,
+    ///   ā_w = ā₀^{½}(ā₀^{−½}ā₁ā₀^{−½})^w ā₀^{½}, so that a conformal target
+    ///   ā₁ = λ²ā₀ is reached through λ^{2w}ā₀ (every length changes at a
+    ///   constant logarithmic rate instead of the last few percent of the
+    ///   ramp doing most of a strong shrinking), and
+    ///   b̄_w = (1 − w)b̄₀ + w·sym(ā_w ā₁⁻¹ b̄₁): the target shape operator
+    ///   ā₁⁻¹b̄₁ carried over to the metric ā_w (for b̄₁ = ā₁/R that is
+    ///   b̄_w = wā_w/R, mean curvature w/R, when b̄₀ = 0).
+    ///
+    /// # Errors
+    /// [`ShellError::FieldLength`] if the face counts differ,
+    /// [`ShellError::InvalidParameter`] (`w`) outside [0, 1].
+    pub fn interpolate(&self, target: &Self, w: f64, how: RestInterpolation) -> Result<Self> {
+        check_len("target rest forms", target.num_faces(), self.num_faces())?;
+        if !(0.0..=1.0).contains(&w) {
+            return Err(ShellError::InvalidParameter {
+                name: "w".into(),
+                value: w,
+                reason: "the interpolation fraction must lie in [0, 1]",
+            });
+        }
+        let faces = self.a_bar.iter().zip(&self.b_bar);
+        let (a_bar, b_bar) = faces
+            .zip(target.a_bar.iter().zip(&target.b_bar))
+            .map(|((a0, b0), (a1, b1))| match how {
+                RestInterpolation::Linear => (a0 * (1.0 - w) + a1 * w, b0 * (1.0 - w) + b1 * w),
+                RestInterpolation::Log => {
+                    let root = spd_power(a0, 0.5);
+                    let inv_root = spd_power(a0, -0.5);
+                    let a_w = symmetrised(root * spd_power(&(inv_root * a1 * inv_root), w) * root);
+                    let a1_inv = a1.try_inverse().expect("validated SPD");
+                    let carried = symmetrised(a_w * a1_inv * b1);
+                    (a_w, b0 * (1.0 - w) + carried * w)
+                }
+            })
+            .unzip();
+        Self::try_new(a_bar, b_bar)
+    }
+
+    /// "No growth" for any shape operator: ā = a⁰ and b̄ the rest mesh's
+    /// second form as `operator` measures it (zero director angles, see
+    /// [`crate::midedge_director::rest_state_from_rest_mesh`]; rest hinge
+    /// heights from a⁰ for the hinge operator), so the rest mesh has zero
+    /// energy.
+    pub fn no_growth_for(mesh: &TriMesh, operator: ShapeOperator) -> Result<Self> {
+        let (a0, b0) = match operator {
+            ShapeOperator::AveragedMidEdge(normals) => rest_forms_of(mesh, normals),
+            ShapeOperator::Hinge => crate::hinge::hinge_rest_forms_of(mesh),
+            ShapeOperator::MidEdgeTan | ShapeOperator::MidEdgeSin => {
+                let variant = operator.director().expect("director operator");
+                let angles = vec![0.0; mesh.topology().edges().len()];
+                crate::midedge_director::rest_forms_of(mesh, variant, &angles)
+            }
+        };
         Self::try_new(a0, b0)
     }
 
@@ -836,6 +901,25 @@ fn check_flat(mesh: &TriMesh) -> Result<()> {
         }),
         None => Ok(()),
     }
+}
+
+/// How [`RestForms::interpolate`] blends two rest states.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RestInterpolation {
+    /// Entry by entry.
+    #[default]
+    Linear,
+    /// Along the geodesic of SPD metrics (log-metric), with the target shape
+    /// operator carried along.
+    Log,
+}
+
+/// M^p of a symmetric positive definite 2×2 matrix, by its eigenvectors.
+fn spd_power(m: &Matrix2<f64>, p: f64) -> Matrix2<f64> {
+    let eig = m.symmetric_eigen();
+    let d = Matrix2::from_diagonal(&eig.eigenvalues.map(|l| l.powf(p)));
+    eig.eigenvectors * d * eig.eigenvectors.transpose()
 }
 
 /// A field value at face `face`'s centroid must be finite and symmetric.

@@ -383,6 +383,31 @@ impl KoiterShell {
         })
     }
 
+    /// The first and second forms (a, b) of every face at the global DOFs
+    /// `x` with this shell's operator (for the hinge operator, b uses the rest
+    /// heights of this shell's ā). With (a, b) as the rest forms the energy
+    /// vanishes at `x`: the damping energy of [`crate::dynamics`] is built
+    /// that way.
+    #[track_caller]
+    pub fn forms_at(&self, x: &[f64]) -> (Vec<Matrix2<f64>>, Vec<Matrix2<f64>>) {
+        assert_eq!(x.len(), self.num_dofs(), "global DOF vector length");
+        (0..self.num_elements())
+            .into_par_iter()
+            .map(|f| {
+                let dofs = self.element_dofs(f);
+                let mut x_e = [0.0; FULL];
+                for (slot, &d) in x_e.iter_mut().zip(dofs) {
+                    *slot = x[d];
+                }
+                let xf = self.expand(f, &x_e[..dofs.len()]);
+                (
+                    first_fundamental_form(&vertex(&xf, 0..3)),
+                    second_form_from_heights(&self.heights(f, &xf)),
+                )
+            })
+            .unzip()
+    }
+
     /// Stretching and bending energy of face `f` at local DOFs `x_e`.
     pub fn element_parts(&self, f: usize, x_e: &[f64]) -> (f64, f64) {
         let t = self.terms(f);

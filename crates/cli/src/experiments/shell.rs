@@ -75,11 +75,20 @@ pub fn run(
         Some(f) => (f.thickness.clone(), f.material.clone()),
         None => (vec![m.thickness; n], vec![StVK::new(m.young, m.poisson); n]),
     };
+    let operator = scene.shape_operator();
     let ramp = scene.solve.rest_ramp_time;
-    let start_forms = if scene.solve.mode == SolveMode::Dynamic && ramp > 0.0 {
-        Some((RestForms::no_growth(&mesh, scene.normals)?, forms.clone()))
+    let ramp_steps = scene.solve.rest_ramp_steps;
+    let start_forms = if ramp > 0.0 || ramp_steps > 0 {
+        Some((RestForms::no_growth_for(&mesh, operator)?, forms.clone()))
     } else {
         None
+    };
+    let how = scene.solve.rest_ramp;
+    let ramped = |w: f64| -> shell_koiter::Result<shell_koiter::ShellRestState> {
+        let (start, target) = start_forms.as_ref().expect("a ramp has start forms");
+        start
+            .interpolate(target, w.clamp(0.0, 1.0), how)?
+            .into_rest_state(thickness.clone(), material.clone())
     };
     let reference = forms.clone();
     let rest = match &start_forms {
@@ -108,8 +117,9 @@ pub fn run(
         } else {
             geom_common::assembly::PsdProjection::None
         },
+        max_step_halvings: scene.solve.max_step_halvings,
     };
-    let energy = KoiterShell::new(&mesh, rest, scene.normals)
+    let energy = KoiterShell::with_shape_operator(&mesh, rest, operator)
         .with_bending_hessian(scene.solve.bending_hessian);
     let sim =
         ShellSimulation::try_new(mesh.clone(), energy, initial, &scene.pins.vertices, options)?;
@@ -138,20 +148,20 @@ pub fn run(
         (SolveMode::Dynamic, Some(time)) => {
             let steps = (time.duration / time.dt).round().max(1.0) as usize;
             let mut iterations = Vec::with_capacity(steps);
+            let (mut substeps, mut min_dt) = (0, time.dt);
             let mut last = None;
             let mut done = 0;
             let progress = Progress::new(steps as u64);
             for step in 0..steps {
-                if let (Some((start, target)), Driver::Plain(sim)) = (&start_forms, &mut driver) {
-                    let w = ((sim.time() + time.dt) / ramp).min(1.0);
-                    let blended = blend(start, target, w)?;
-                    // Growth changes the mass with the rest area.
-                    sim.set_rest_state(
-                        blended.into_rest_state(thickness.clone(), material.clone())?,
-                        true,
-                    );
-                }
-                let r = match driver.step(time.dt) {
+                let stepped = match (&start_forms, &mut driver) {
+                    (Some(_), Driver::Plain(sim)) => sim.step_with(time.dt, |sim, t| {
+                        // Growth changes the mass with the rest area.
+                        sim.set_rest_state(ramped(t / ramp)?, true);
+                        Ok(())
+                    }),
+                    _ => driver.step(time.dt),
+                };
+                let r = match stepped {
                     Ok(r) => r,
                     Err(e) => {
                         // Keep the last good state: a failed step leaves the
@@ -169,6 +179,8 @@ pub fn run(
                     }
                 };
                 iterations.push(r.newton.iterations);
+                substeps += r.substeps;
+                min_dt = min_dt.min(r.min_dt);
                 done = step + 1;
                 interrupted = interrupt.is_set();
                 let frame = done == steps || interrupted || log.recording.is_frame(done as u64);
@@ -193,6 +205,8 @@ pub fn run(
                 "simulated_time": driver.sim().time(),
                 "newton_iterations_total": iterations.iter().sum::<usize>(),
                 "newton_iterations_max": iterations.iter().max(),
+                "substeps": substeps,
+                "min_dt": min_dt,
                 "wall_time_per_step_seconds": clock.elapsed().as_secs_f64() / done.max(1) as f64,
                 "final": step_json(&last),
             })
@@ -201,10 +215,26 @@ pub fn run(
             let Driver::Plain(sim) = &mut driver else {
                 unreachable!("scene checks allow [environment] in dynamic mode only")
             };
-            let r = sim.solve_static().context("static solve")?;
-            log.step(1, sim.time(), &r, Some(sim.positions()))?;
+            // Continuation: static solves along the ramp, each from the last.
+            let stages = ramp_steps.max(1);
+            let mut iterations = 0;
+            let mut r = None;
+            for k in 1..=stages {
+                if ramp_steps > 0 {
+                    sim.set_rest_state(ramped(k as f64 / stages as f64)?, false);
+                }
+                let solved = sim
+                    .solve_static()
+                    .with_context(|| format!("static solve {k} of {stages}"))?;
+                iterations += solved.newton.iterations;
+                log.step(k as u64, sim.time(), &solved, Some(sim.positions()))?;
+                r = Some(solved);
+            }
+            let r = r.expect("at least one static solve");
             json!({
                 "mode": "static",
+                "continuation_steps": ramp_steps,
+                "newton_iterations_total": iterations,
                 "wall_time_seconds": clock.elapsed().as_secs_f64(),
                 "final": step_json(&r),
             })
@@ -281,6 +311,7 @@ impl StateLogger<'_> {
             ("line_search_steps", r.newton.line_search_steps as f64),
             ("gradient_norm", r.newton.gradient_norm),
             ("hessian_shifts", r.newton.shifts_used as f64),
+            ("substeps", r.substeps as f64),
         ])?;
         if let Some(x) = x {
             self.shape(x)?;
@@ -326,21 +357,6 @@ impl StateLogger<'_> {
     }
 }
 
-/// (1 − w) · start + w · target, face by face (a convex combination of SPD
-/// matrices stays SPD).
-fn blend(start: &RestForms, target: &RestForms, w: f64) -> Result<RestForms> {
-    let mix = |a: &[nalgebra::Matrix2<f64>], b: &[nalgebra::Matrix2<f64>]| {
-        a.iter()
-            .zip(b)
-            .map(|(x, y)| x * (1.0 - w) + y * w)
-            .collect::<Vec<_>>()
-    };
-    Ok(RestForms::try_new(
-        mix(start.a_bar(), target.a_bar()),
-        mix(start.b_bar(), target.b_bar()),
-    )?)
-}
-
 fn step_json(r: &StepReport) -> Value {
     json!({
         "newton_iterations": r.newton.iterations,
@@ -355,7 +371,7 @@ fn step_json(r: &StepReport) -> Value {
 
 fn rest_forms(scene: &ShellScene, mesh: &TriMesh) -> Result<RestForms> {
     Ok(match &scene.rest {
-        RestSpec::Mesh => RestForms::no_growth(mesh, scene.normals)?,
+        RestSpec::Mesh => RestForms::no_growth_for(mesh, scene.shape_operator())?,
         RestSpec::UniformGrowth { scale } => {
             growth::pullback(mesh, growth::uniform_growth_xy(*scale), growth::zero_xy)?
         }

@@ -15,9 +15,14 @@ use environment::{EnvironmentSpec, RegionSpec, SourceSpec};
 #[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct ShellScene {
-    /// Mid-edge normals: "area_weighted" (default) or "unit_average".
+    /// Mid-edge normals of the averaged operator: "area_weighted" (default)
+    /// or "unit_average".
     #[serde(default)]
     pub normals: shell_koiter::MidEdgeNormals,
+    /// The discrete shape operator: "averaged" (default), "director_tan",
+    /// "director_sin" or "hinge".
+    #[serde(default)]
+    pub shape_operator: ShapeOperatorSpec,
     /// `[mesh]`: the rest mesh.
     pub mesh: MeshSource,
     /// `[material]`.
@@ -97,6 +102,34 @@ pub enum RestSpec {
     },
 }
 
+/// `shape_operator`: how b is discretised (see `shell_koiter::ShapeOperator`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ShapeOperatorSpec {
+    /// Mid-edge normals averaged from the two faces (with `normals`).
+    #[default]
+    Averaged,
+    /// One director angle per edge, heights −h tan ψ.
+    DirectorTan,
+    /// One director angle per edge, heights −h sin ψ.
+    DirectorSin,
+    /// Hinge angles (thesis §2.6).
+    Hinge,
+}
+
+impl ShellScene {
+    /// The shape operator of the scene.
+    pub fn shape_operator(&self) -> shell_koiter::ShapeOperator {
+        use shell_koiter::ShapeOperator;
+        match self.shape_operator {
+            ShapeOperatorSpec::Averaged => ShapeOperator::AveragedMidEdge(self.normals),
+            ShapeOperatorSpec::DirectorTan => ShapeOperator::MidEdgeTan,
+            ShapeOperatorSpec::DirectorSin => ShapeOperator::MidEdgeSin,
+            ShapeOperatorSpec::Hinge => ShapeOperator::Hinge,
+        }
+    }
+}
+
 fn x_axis() -> [f64; 2] {
     [1.0, 0.0]
 }
@@ -121,10 +154,20 @@ pub struct SolveSpec {
     pub psd_projection: bool,
     /// Bending Hessian: "exact" or "gauss_newton" (thesis §2.5).
     pub bending_hessian: shell_koiter::BendingHessian,
-    /// Dynamic solves blend the rest forms linearly from the mesh's own
-    /// (a⁰, b⁰) to the prescribed (ā, b̄) over this many seconds (0: the
-    /// prescribed forms from the start).
+    /// Dynamic solves blend the rest forms from the mesh's own (a⁰, b⁰) to
+    /// the prescribed (ā, b̄) over this many seconds (0: the prescribed forms
+    /// from the start).
     pub rest_ramp_time: f64,
+    /// Static solves follow the same blend in this many equal steps of w,
+    /// one static solve each, each starting from the last (continuation;
+    /// 0: one solve with the prescribed forms).
+    pub rest_ramp_steps: usize,
+    /// How the ramp blends: "linear" (entry by entry) or "log" (along the
+    /// geodesic of SPD metrics, see `RestForms::interpolate`).
+    pub rest_ramp: shell_koiter::growth::RestInterpolation,
+    /// A time step whose Newton solve fails is retried as two half steps, at
+    /// most this many times in a row (0: the run fails).
+    pub max_step_halvings: usize,
     /// Random out-of-plane perturbation of the initial (and rest) mesh,
     /// relative to the mean edge length, to break the symmetry of flat
     /// shells; by default 1e-4 when the rest state is flat (b̄ = 0), else 0.
@@ -144,6 +187,9 @@ impl Default for SolveSpec {
             psd_projection: false,
             bending_hessian: shell_koiter::BendingHessian::Exact,
             rest_ramp_time: 0.0,
+            rest_ramp_steps: 0,
+            rest_ramp: shell_koiter::growth::RestInterpolation::Linear,
+            max_step_halvings: 0,
             perturbation: None,
             seed: 0,
         }
@@ -228,6 +274,24 @@ impl ShellScene {
             1.0,
         )?;
         check::in_half_open("solve.rest_ramp_time", s.rest_ramp_time, 0.0, f64::INFINITY)?;
+        if s.max_step_halvings > 30 {
+            bail!(
+                "key `solve.max_step_halvings` = {}: at most 30 (Δt / 2^30)",
+                s.max_step_halvings
+            );
+        }
+        if s.rest_ramp_time > 0.0 && s.mode == SolveMode::Static {
+            bail!(
+                "key `solve.rest_ramp_time` applies to dynamic solves; a static solve ramps with \
+                 `solve.rest_ramp_steps`"
+            );
+        }
+        if s.rest_ramp_steps > 0 && s.mode == SolveMode::Dynamic {
+            bail!(
+                "key `solve.rest_ramp_steps` applies to static solves; a dynamic solve ramps with \
+                 `solve.rest_ramp_time`"
+            );
+        }
         if let Some(p) = s.perturbation {
             check::in_half_open("solve.perturbation", p, 0.0, 0.1)?;
         }
@@ -235,7 +299,7 @@ impl ShellScene {
             if s.mode != SolveMode::Dynamic {
                 bail!("an [environment] needs `solve.mode = \"dynamic\"`");
             }
-            if s.rest_ramp_time > 0.0 {
+            if s.rest_ramp_time > 0.0 || s.rest_ramp_steps > 0 {
                 bail!(
                     "key `solve.rest_ramp_time` must be 0 with an [environment] \
                      (the environment drives the rest state)"
