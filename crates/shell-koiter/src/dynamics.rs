@@ -304,10 +304,7 @@ impl ShellSimulation {
     fn implicit_euler(&mut self, dt: f64) -> Result<StepReport> {
         let damping = self.damping_energy(dt)?;
         let start = self.positions().to_vec();
-        for (i, t) in self.inertia.target.iter_mut().enumerate() {
-            *t = start[i] + dt * self.velocities[i];
-        }
-        self.inertia.inv_dt2 = 1.0 / (dt * dt);
+        self.set_inertia(dt);
         // Pinned DOFs are removed from the system and keep their value; the
         // angles start from the previous step's.
         let mut x = self.dofs.clone();
@@ -330,6 +327,34 @@ impl ShellSimulation {
         let mut report = self.report(report);
         report.min_dt = dt;
         Ok(report)
+    }
+
+    /// The explicit-step targets x̃ = xⁿ + Δt v̇ⁿ and 1/Δt² of a step of length
+    /// `dt`.
+    fn set_inertia(&mut self, dt: f64) {
+        for (i, t) in self.inertia.target.iter_mut().enumerate() {
+            *t = self.dofs[i] + dt * self.velocities[i];
+        }
+        self.inertia.inv_dt2 = 1.0 / (dt * dt);
+    }
+
+    /// The incremental potential Φ of a step of length `dt` from the current
+    /// state, over the global DOFs ([`Self::dofs`]): what [`Self::step`]
+    /// minimises, exposed for derivative checks.
+    pub fn incremental_potential(&mut self, dt: f64) -> Result<IncrementalPotential<'_>> {
+        let damping = self.damping_energy(dt)?;
+        self.set_inertia(dt);
+        Ok(IncrementalPotential {
+            elastic: &self.elastic,
+            damping,
+            inertia: &self.inertia,
+        })
+    }
+
+    /// The Hessian pattern of the step solves (pinned position DOFs
+    /// removed).
+    pub fn hessian_pattern(&self) -> &HessianPattern {
+        self.assembler.pattern()
     }
 
     /// Static equilibrium of elastic energy and gravity (no inertia, no
@@ -484,8 +509,60 @@ impl Inertia {
     }
 }
 
-/// The incremental potential as one element energy: faces first (elastic
-/// plus damping), then one element per vertex (inertia and gravity).
+/// The incremental potential Φ of one time step
+/// ([`ShellSimulation::incremental_potential`]): faces first (elastic plus
+/// damping), then one element per vertex (inertia and gravity).
+pub struct IncrementalPotential<'a> {
+    elastic: &'a KoiterShell,
+    damping: Option<KoiterShell>,
+    inertia: &'a Inertia,
+}
+
+impl IncrementalPotential<'_> {
+    fn energy(&self) -> StepEnergy<'_> {
+        StepEnergy {
+            elastic: self.elastic,
+            damping: self.damping.as_ref(),
+            inertia: self.inertia,
+        }
+    }
+}
+
+impl ElementEnergy for IncrementalPotential<'_> {
+    fn num_elements(&self) -> usize {
+        self.energy().num_elements()
+    }
+
+    fn element_dofs(&self, e: usize) -> &[usize] {
+        step_element_dofs(self.elastic, self.inertia, e)
+    }
+
+    fn element_value(&self, e: usize, x_e: &[f64]) -> f64 {
+        self.energy().element_value(e, x_e)
+    }
+
+    fn element_gradient_into(&self, e: usize, x_e: &[f64], grad: &mut [f64]) {
+        self.energy().element_gradient_into(e, x_e, grad);
+    }
+
+    fn element_hessian_into(&self, e: usize, x_e: &[f64], hess: DMatrixViewMut<'_, f64>) {
+        self.energy().element_hessian_into(e, x_e, hess);
+    }
+}
+
+/// The DOFs of element `e` of Φ: a face stencil, or a vertex's three
+/// coordinates.
+fn step_element_dofs<'a>(elastic: &'a KoiterShell, inertia: &'a Inertia, e: usize) -> &'a [usize] {
+    let faces = elastic.num_elements();
+    if e < faces {
+        elastic.element_dofs(e)
+    } else {
+        let v = e - faces;
+        &inertia.dofs[3 * v..3 * v + 3]
+    }
+}
+
+/// The incremental potential as one element energy on borrowed parts.
 struct StepEnergy<'a> {
     elastic: &'a KoiterShell,
     damping: Option<&'a KoiterShell>,
@@ -498,13 +575,7 @@ impl ElementEnergy for StepEnergy<'_> {
     }
 
     fn element_dofs(&self, e: usize) -> &[usize] {
-        let faces = self.elastic.num_elements();
-        if e < faces {
-            self.elastic.element_dofs(e)
-        } else {
-            let v = e - faces;
-            &self.inertia.dofs[3 * v..3 * v + 3]
-        }
+        step_element_dofs(self.elastic, self.inertia, e)
     }
 
     fn element_value(&self, e: usize, x_e: &[f64]) -> f64 {

@@ -4,16 +4,18 @@
 //! the averaged operator is not consistent.
 
 use geom_common::TriMesh;
-use geom_common::assembly::{Assembler, ElementEnergy, HessianPattern};
+use geom_common::alignment::aligned_distances;
+use geom_common::assembly::{Assembler, ElementEnergy, HessianPattern, PsdProjection};
 use geom_common::generators::{self, DiagonalPattern};
 use geom_common::newton::NewtonOptions;
 use geom_common::testing::{
     check_element_gradient, check_element_hessian, check_energy_gradient, check_energy_hessian,
 };
-use nalgebra::{Rotation3, Vector3};
+use nalgebra::{Rotation3, Vector2, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64;
 use shell_koiter::dynamics::{ShellOptions, ShellSimulation};
+use shell_koiter::growth;
 use shell_koiter::midedge_director::rest_state_from_rest_mesh;
 use shell_koiter::{DirectorVariant, KoiterShell, MidEdgeNormals, ShapeOperator, StVK};
 
@@ -186,7 +188,7 @@ fn energy_is_invariant_under_rigid_motions_and_cyclic_relabelling() {
 }
 
 #[test]
-fn averaged_shells_have_no_angles_and_dynamics_rejects_director_shells() {
+fn averaged_shells_have_no_angles() {
     let mesh = sheet();
     let rest = perturbed_rest(&mesh, 13);
     let averaged = KoiterShell::new(&mesh, rest.clone(), MidEdgeNormals::AreaWeighted);
@@ -202,14 +204,167 @@ fn averaged_shells_have_no_angles_and_dynamics_rejects_director_shells() {
         director.num_dofs(),
         3 * mesh.num_vertices() + mesh.topology().edges().len()
     );
-    let sim = ShellSimulation::try_new(
-        mesh.clone(),
-        director,
-        mesh.flat_positions(),
-        &[],
-        ShellOptions::default(),
-    );
-    assert!(sim.is_err());
+}
+
+/// Every shape operator, for the dynamics tests.
+const ALL_OPERATORS: [ShapeOperator; 4] = [
+    ShapeOperator::MidEdgeTan,
+    ShapeOperator::MidEdgeSin,
+    ShapeOperator::Hinge,
+    ShapeOperator::AveragedMidEdge(MidEdgeNormals::AreaWeighted),
+];
+
+/// A damped, pinned sheet under gravity after one step from a deformed
+/// state, so that velocities, damping forms and angles are all non-zero.
+fn moving_sheet(operator: ShapeOperator) -> ShellSimulation {
+    let mesh = sheet();
+    let energy = KoiterShell::with_shape_operator(&mesh, perturbed_rest(&mesh, 21), operator);
+    let options = ShellOptions {
+        density: 10.0,
+        gravity: Vector3::new(0.0, 0.0, -9.81),
+        damping_time: 0.05,
+        ..ShellOptions::default()
+    };
+    let mut sim =
+        ShellSimulation::try_new(mesh.clone(), energy, deformed(&mesh, 22), &[0, 5], options)
+            .unwrap();
+    sim.step(1e-2).unwrap();
+    sim
+}
+
+#[test]
+fn joint_incremental_potential_matches_finite_differences() {
+    for operator in ALL_OPERATORS {
+        let mut sim = moving_sheet(operator);
+        let n = 3 * sim.mesh().num_vertices();
+        assert!(sim.velocities().iter().any(|v| v.abs() > 1e-3));
+        let angles = sim.angles().len();
+        assert_eq!(angles, sim.elastic().num_dofs() - n);
+        if operator.director().is_some() {
+            assert!(sim.angles().iter().any(|t| t.abs() > 1e-6), "{operator:?}");
+        }
+        // Pins remove position DOFs only; every angle is free.
+        let pattern = sim.hessian_pattern().clone();
+        assert!((0..3).all(|d| pattern.reduced_index(d).is_none()));
+        assert!((n..n + angles).all(|d| pattern.reduced_index(d).is_some()));
+        let mut rng = Pcg64::seed_from_u64(23);
+        let x: Vec<f64> = sim
+            .dofs()
+            .iter()
+            .map(|v| v + rng.random_range(-0.02..0.02))
+            .collect();
+        let phi = sim.incremental_potential(1e-2).unwrap();
+        check_energy_gradient(&phi, &pattern, &x, 24).assert_ok(FD_TOLERANCE);
+        let h = check_energy_hessian(&phi, &pattern, &x, 25);
+        h.assert_ok(FD_TOLERANCE);
+        assert!(h.second_order_observed(), "{operator:?}: {h:?}");
+    }
+}
+
+#[test]
+fn director_time_steps_are_bitwise_identical_for_one_and_two_threads() {
+    for operator in [ShapeOperator::MidEdgeTan, ShapeOperator::Hinge] {
+        let run = || {
+            let mut sim = moving_sheet(operator);
+            for _ in 0..2 {
+                sim.step(1e-2).unwrap();
+            }
+            sim.dofs().iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+        };
+        let pool = |threads: usize| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap()
+                .install(run)
+        };
+        assert_eq!(pool(1), pool(2), "{operator:?}");
+    }
+}
+
+/// The flat unit square rolled exactly onto the cylinder of curvature κ
+/// about an axis orthogonal to the unit in-plane direction `d`.
+fn rolled(mesh: &TriMesh, curvature: f64, d: [f64; 2]) -> Vec<Vector3<f64>> {
+    let x0 = mesh.positions();
+    let u0 = x0.iter().map(|p| p.x * d[0] + p.y * d[1]).sum::<f64>() / x0.len() as f64;
+    x0.iter()
+        .map(|p| {
+            let (u, w) = (p.x * d[0] + p.y * d[1] - u0, -p.x * d[1] + p.y * d[0]);
+            let angle = curvature * u;
+            Vector3::new(d[0], d[1], 0.0) * (angle.sin() / curvature)
+                + Vector3::new(-d[1], d[0], 0.0) * w
+                + Vector3::z() * ((1.0 - angle.cos()) / curvature)
+        })
+        .collect()
+}
+
+/// Static equilibrium of the square with ā = I, b̄ = κ d dᵀ on `mesh` with
+/// `operator`; the rms distance to the exactly rolled square after rigid
+/// alignment, relative to the radius.
+fn cylinder_error(mesh: &TriMesh, operator: ShapeOperator, curvature: f64, d: [f64; 2]) -> f64 {
+    let forms = growth::pullback(
+        mesh,
+        growth::identity_xy,
+        growth::cylinder_curvature_xy(curvature, Vector2::from(d)),
+    )
+    .unwrap();
+    let n = mesh.num_faces();
+    let rest = forms
+        .into_rest_state(vec![0.01; n], vec![StVK::new(1e5, 0.3); n])
+        .unwrap();
+    let energy = KoiterShell::with_shape_operator(mesh, rest, operator);
+    let options = ShellOptions {
+        projection: PsdProjection::Clamp(0.0),
+        ..ShellOptions::default()
+    };
+    let mut sim =
+        ShellSimulation::try_new(mesh.clone(), energy, mesh.flat_positions(), &[], options)
+            .unwrap();
+    sim.solve_static().unwrap();
+    let x: Vec<Vector3<f64>> = sim
+        .positions()
+        .chunks_exact(3)
+        .map(|c| Vector3::new(c[0], c[1], c[2]))
+        .collect();
+    let (rms, _) = aligned_distances(&x, &rolled(mesh, curvature, d));
+    rms * curvature
+}
+
+#[test]
+fn directors_roll_the_checkerboard_grid_to_the_right_cylinder() {
+    // ā = I, b̄ = κ d dᵀ with κ = 2 and d at 45° to the grid lines, on the
+    // alternating-diagonal grid where the averaged operator's b carries a
+    // checkerboard error. Measured rms distance to the exact cylinder after
+    // rigid alignment, relative to the radius, at 8 / 12 / 16 cells:
+    // tan 0.024 / – / 0.0044, sin 0.023 / – / 0.0040 (second order),
+    // averaged 0.112 / – / 0.099 and hinge 0.112 / – / 0.099 (not
+    // converging). Asserted at 8 and 12 cells: the director errors shrink by
+    // at least 0.6 (second order gives 0.44) to below 1.5 %, the averaged
+    // error stays above 8 % and shrinks by less than 0.8.
+    let d = [std::f64::consts::FRAC_1_SQRT_2; 2];
+    let operators = [
+        ShapeOperator::MidEdgeTan,
+        ShapeOperator::MidEdgeSin,
+        ShapeOperator::AveragedMidEdge(MidEdgeNormals::AreaWeighted),
+    ];
+    let errors: Vec<Vec<f64>> = [8, 12]
+        .iter()
+        .map(|&n| {
+            let mesh = generators::grid(1.0, 1.0, n, n, DiagonalPattern::Alternating).unwrap();
+            operators
+                .iter()
+                .map(|&op| cylinder_error(&mesh, op, 2.0, d))
+                .collect()
+        })
+        .collect();
+    for (k, op) in operators.iter().enumerate() {
+        let (coarse, fine) = (errors[0][k], errors[1][k]);
+        if op.director().is_some() {
+            assert!(fine < 0.6 * coarse && fine < 0.015, "{op:?}: {errors:?}");
+        } else {
+            assert!(fine > 0.08 && fine > 0.8 * coarse, "{op:?}: {errors:?}");
+        }
+    }
 }
 
 /// The grids of the consistency study.

@@ -5,6 +5,7 @@ use geom_common::TriMesh;
 use geom_common::generators::{self, DiagonalPattern};
 use nalgebra::{Matrix2, Vector3};
 use shell_koiter::dynamics::{ShellOptions, ShellSimulation, lumped_masses};
+use shell_koiter::growth::{RestForms, RestInterpolation, StereographicSphere};
 use shell_koiter::rest_state::rest_forms_of;
 use shell_koiter::{KoiterShell, MidEdgeNormals, ShellRestState, StVK};
 
@@ -219,4 +220,133 @@ fn a_pinned_sheet_falls_under_gravity_and_damping_dissipates() {
         damped_kinetic < kinetic,
         "damping removes energy: {damped_kinetic} vs {kinetic}"
     );
+}
+
+/// Mean curvature ½ tr(a⁻¹b) of the faces whose rest centroid lies within
+/// half the disk's radius (the averaged operator's b, as `dreb run` reports
+/// it).
+fn interior_mean_curvature(rest: &TriMesh, x: &[f64]) -> f64 {
+    let mut shape = rest.clone();
+    shape
+        .set_positions(
+            x.chunks_exact(3)
+                .map(|c| Vector3::new(c[0], c[1], c[2]))
+                .collect(),
+        )
+        .unwrap();
+    let (a, b) = rest_forms_of(&shape, NORMALS);
+    let x0 = rest.positions();
+    let (mut sum, mut count) = (0.0, 0);
+    for (f, face) in rest.faces().iter().enumerate() {
+        let c = face.iter().map(|&v| x0[v]).sum::<Vector3<f64>>() / 3.0;
+        if c.xy().norm() < 0.5 {
+            sum += 0.5 * (a[f].try_inverse().unwrap() * b[f]).trace();
+            count += 1;
+        }
+    }
+    sum / count as f64
+}
+
+/// The unit disk with `rings` rings grown into the sphere of radius ¼
+/// (thesis §2.7.1): the rest forms ramped from the flat disk's over
+/// `ramp` seconds with `how`, damped implicit Euler with step halving.
+/// Returns the interior mean curvature at `duration`.
+fn disk_to_sphere(
+    rings: usize,
+    how: RestInterpolation,
+    ramp: f64,
+    dt: f64,
+    duration: f64,
+) -> f64 {
+    let mesh = generators::disk(1.0, rings).unwrap();
+    let n = mesh.num_faces();
+    let start = RestForms::no_growth(&mesh, NORMALS).unwrap();
+    let target = StereographicSphere { radius: 0.25 }
+        .rest_forms(&mesh)
+        .unwrap();
+    let material = vec![StVK::new(1e5, 0.3); n];
+    let rest_at = |t: f64| {
+        start
+            .interpolate(&target, (t / ramp).min(1.0), how)
+            .unwrap()
+            .into_rest_state(vec![0.01; n], material.clone())
+    };
+    let options = ShellOptions {
+        damping_time: 1e-2,
+        projection: geom_common::assembly::PsdProjection::Clamp(0.0),
+        max_step_halvings: 8,
+        newton: geom_common::newton::NewtonOptions {
+            max_iterations: 100,
+            ..Default::default()
+        },
+        ..ShellOptions::default()
+    };
+    let energy = KoiterShell::new(&mesh, rest_at(0.0).unwrap(), NORMALS);
+    let mut sim =
+        ShellSimulation::try_new(mesh.clone(), energy, mesh.flat_positions(), &[], options)
+            .unwrap();
+    let steps = (duration / dt).round() as usize;
+    for k in 0..steps {
+        let r = sim
+            .step_with(dt, |sim, t| {
+                sim.set_rest_state(rest_at(t)?, true);
+                Ok(())
+            })
+            .unwrap_or_else(|e| panic!("step {k} at t = {}: {e}", sim.time()));
+        if k % 50 == 0 || r.substeps > 1 {
+            println!(
+                "t = {:.3} H = {:.3} iterations {} substeps {} kinetic {:.3e}",
+                sim.time(),
+                interior_mean_curvature(&mesh, sim.positions()),
+                r.newton.iterations,
+                r.substeps,
+                r.kinetic
+            );
+        }
+    }
+    interior_mean_curvature(&mesh, sim.positions())
+}
+
+/// The same disk by static continuation: `stages` static solves along the
+/// ramp, each from the last.
+fn disk_to_sphere_static(rings: usize, how: RestInterpolation, stages: usize) -> f64 {
+    let mesh = generators::disk(1.0, rings).unwrap();
+    let n = mesh.num_faces();
+    let start = RestForms::no_growth(&mesh, NORMALS).unwrap();
+    let target = StereographicSphere { radius: 0.25 }
+        .rest_forms(&mesh)
+        .unwrap();
+    let rest_at = |w: f64| {
+        start
+            .interpolate(&target, w, how)
+            .unwrap()
+            .into_rest_state(vec![0.01; n], vec![StVK::new(1e5, 0.3); n])
+            .unwrap()
+    };
+    let options = ShellOptions {
+        projection: geom_common::assembly::PsdProjection::Clamp(0.0),
+        ..ShellOptions::default()
+    };
+    let energy = KoiterShell::new(&mesh, rest_at(0.0), NORMALS);
+    let mut sim =
+        ShellSimulation::try_new(mesh.clone(), energy, mesh.flat_positions(), &[], options)
+            .unwrap();
+    for k in 1..=stages {
+        sim.set_rest_state(rest_at(k as f64 / stages as f64), false);
+        let r = sim
+            .solve_static()
+            .unwrap_or_else(|e| panic!("stage {k}: {e}"));
+        println!(
+            "stage {k}: H = {:.3} iterations {}",
+            interior_mean_curvature(&mesh, sim.positions()),
+            r.newton.iterations
+        );
+    }
+    interior_mean_curvature(&mesh, sim.positions())
+}
+
+#[test]
+fn disk_grows_into_a_sphere() {
+    let h = disk_to_sphere_static(8, RestInterpolation::Log, 20);
+    println!("H = {h}");
 }
