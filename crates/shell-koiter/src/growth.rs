@@ -60,8 +60,8 @@ use crate::checks::{
 };
 use crate::error::{Result, ShellError};
 use crate::fundamental_forms::first_fundamental_form;
-use crate::material::StVK;
 use crate::koiter_energy::ShapeOperator;
+use crate::material::StVK;
 use crate::midedge::MidEdgeNormals;
 use crate::rest_state::{ShellRestState, rest_forms_of};
 

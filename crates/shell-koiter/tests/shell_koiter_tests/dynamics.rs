@@ -248,67 +248,9 @@ fn interior_mean_curvature(rest: &TriMesh, x: &[f64]) -> f64 {
 }
 
 /// The unit disk with `rings` rings grown into the sphere of radius ¼
-/// (thesis §2.7.1): the rest forms ramped from the flat disk's over
-/// `ramp` seconds with `how`, damped implicit Euler with step halving.
-/// Returns the interior mean curvature at `duration`.
-fn disk_to_sphere(
-    rings: usize,
-    how: RestInterpolation,
-    ramp: f64,
-    dt: f64,
-    duration: f64,
-) -> f64 {
-    let mesh = generators::disk(1.0, rings).unwrap();
-    let n = mesh.num_faces();
-    let start = RestForms::no_growth(&mesh, NORMALS).unwrap();
-    let target = StereographicSphere { radius: 0.25 }
-        .rest_forms(&mesh)
-        .unwrap();
-    let material = vec![StVK::new(1e5, 0.3); n];
-    let rest_at = |t: f64| {
-        start
-            .interpolate(&target, (t / ramp).min(1.0), how)
-            .unwrap()
-            .into_rest_state(vec![0.01; n], material.clone())
-    };
-    let options = ShellOptions {
-        damping_time: 1e-2,
-        projection: geom_common::assembly::PsdProjection::Clamp(0.0),
-        max_step_halvings: 8,
-        newton: geom_common::newton::NewtonOptions {
-            max_iterations: 100,
-            ..Default::default()
-        },
-        ..ShellOptions::default()
-    };
-    let energy = KoiterShell::new(&mesh, rest_at(0.0).unwrap(), NORMALS);
-    let mut sim =
-        ShellSimulation::try_new(mesh.clone(), energy, mesh.flat_positions(), &[], options)
-            .unwrap();
-    let steps = (duration / dt).round() as usize;
-    for k in 0..steps {
-        let r = sim
-            .step_with(dt, |sim, t| {
-                sim.set_rest_state(rest_at(t)?, true);
-                Ok(())
-            })
-            .unwrap_or_else(|e| panic!("step {k} at t = {}: {e}", sim.time()));
-        if k % 50 == 0 || r.substeps > 1 {
-            println!(
-                "t = {:.3} H = {:.3} iterations {} substeps {} kinetic {:.3e}",
-                sim.time(),
-                interior_mean_curvature(&mesh, sim.positions()),
-                r.newton.iterations,
-                r.substeps,
-                r.kinetic
-            );
-        }
-    }
-    interior_mean_curvature(&mesh, sim.positions())
-}
-
-/// The same disk by static continuation: `stages` static solves along the
-/// ramp, each from the last.
+/// (thesis §2.7.1) by static continuation: `stages` static solves along the
+/// ramp from the flat disk's rest forms, each from the last. Returns the
+/// interior mean curvature at the end.
 fn disk_to_sphere_static(rings: usize, how: RestInterpolation, stages: usize) -> f64 {
     let mesh = generators::disk(1.0, rings).unwrap();
     let n = mesh.num_faces();
@@ -324,7 +266,11 @@ fn disk_to_sphere_static(rings: usize, how: RestInterpolation, stages: usize) ->
             .unwrap()
     };
     let options = ShellOptions {
-        projection: geom_common::assembly::PsdProjection::Clamp(0.0),
+        newton: geom_common::newton::NewtonOptions {
+            max_iterations: 300,
+            gradient_tolerance: 1e-6,
+            ..Default::default()
+        },
         ..ShellOptions::default()
     };
     let energy = KoiterShell::new(&mesh, rest_at(0.0), NORMALS);
