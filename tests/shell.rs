@@ -170,25 +170,6 @@ fn shell_energy_rejects_bad_input() {
 }
 
 #[test]
-fn disk_grows_into_a_sphere_by_static_continuation() {
-    // The coarse disk (6 rings, 127 vertices) along a 10-stage log-metric
-    // ramp; the interior mean curvature times R measured 1.0xx (see
-    // docs/shell.md for finer meshes). Tolerance: within 15 % of 1/R.
-    let dir = tempfile::tempdir().unwrap();
-    let report = run_scene(
-        "disk_to_sphere.toml",
-        dir.path(),
-        &["mesh.rings=6", "solve.rest_ramp_steps=10"],
-    );
-    assert_eq!(report["status"], "completed");
-    let analysis = &report["result"]["analysis"];
-    let hr = analysis["interior_mean_curvature_times_radius"]
-        .as_f64()
-        .unwrap();
-    assert!((hr - 1.0).abs() < 0.15, "{analysis}");
-}
-
-#[test]
 fn director_cylinder_on_the_checkerboard_grid_beats_the_averaged_operator() {
     // The cylinder of radius ½ at 45° to the lines of an 8 × 8
     // alternating-diagonal grid: the director operator's rms distance to

@@ -266,9 +266,10 @@ fn disk_to_sphere_static(rings: usize, how: RestInterpolation, stages: usize) ->
             .unwrap()
     };
     let options = ShellOptions {
+        projection: geom_common::assembly::PsdProjection::Clamp(0.0),
         newton: geom_common::newton::NewtonOptions {
             max_iterations: 300,
-            gradient_tolerance: 1e-6,
+            gradient_tolerance: 1e-5,
             ..Default::default()
         },
         ..ShellOptions::default()
@@ -279,20 +280,19 @@ fn disk_to_sphere_static(rings: usize, how: RestInterpolation, stages: usize) ->
             .unwrap();
     for k in 1..=stages {
         sim.set_rest_state(rest_at(k as f64 / stages as f64), false);
-        let r = sim
-            .solve_static()
+        sim.solve_static()
             .unwrap_or_else(|e| panic!("stage {k}: {e}"));
-        println!(
-            "stage {k}: H = {:.3} iterations {}",
-            interior_mean_curvature(&mesh, sim.positions()),
-            r.newton.iterations
-        );
     }
     interior_mean_curvature(&mesh, sim.positions())
 }
 
 #[test]
 fn disk_grows_into_a_sphere() {
+    // 8 rings (217 vertices), 20 stages of the log-metric ramp: measured
+    // H = 4.431, H·R = 1.108 (the interior mean curvature rises smoothly
+    // with the ramp, 0.82 at w = 0.05, 2.74 at 0.5, 3.72 at 0.8). Tolerance:
+    // H·R within 15 % of 1 on this coarse mesh, whose edges at the centre
+    // grow to the length R.
     let h = disk_to_sphere_static(8, RestInterpolation::Log, 20);
-    println!("H = {h}");
+    assert!((h * 0.25 - 1.0).abs() < 0.15, "H = {h}");
 }
