@@ -196,3 +196,21 @@ fn director_cylinder_on_the_checkerboard_grid_beats_the_averaged_operator() {
     let (director, averaged) = (rms("director_tan"), rms("averaged"));
     assert!(director < 0.02 && averaged > 0.04, "{director} {averaged}");
 }
+
+#[test]
+fn formulation_ramp_and_halving_keys_are_checked() {
+    let scene = repo_root().join("scenes").join("disk_to_sphere.toml");
+    let path = scene.to_str().unwrap();
+    dreb(&["validate", path]).expect_code(0);
+    for (set, key) in [
+        ("solve.max_step_halvings=31", "solve.max_step_halvings"),
+        // The scene is static: a time ramp is the dynamic key.
+        ("solve.rest_ramp_time=0.5", "solve.rest_ramp_time"),
+        ("shape_operator=\"bogus\"", "shape_operator"),
+        ("solve.rest_ramp=\"cubic\"", "rest_ramp"),
+    ] {
+        let out = dreb(&["validate", path, "--set", set]);
+        out.expect_code(1);
+        assert!(out.stderr.contains(key), "{set}: {}", out.stderr);
+    }
+}

@@ -296,3 +296,12 @@ fn disk_grows_into_a_sphere() {
     let h = disk_to_sphere_static(8, RestInterpolation::Log, 20);
     assert!((h * 0.25 - 1.0).abs() < 0.15, "H = {h}");
 }
+
+#[test]
+#[ignore = "full resolution (40 rings, 4921 vertices), minutes in release"]
+fn disk_grows_into_a_sphere_at_full_resolution() {
+    // The scene's resolution; reported in docs/shell.md.
+    let h = disk_to_sphere_static(40, RestInterpolation::Log, 20);
+    println!("40 rings: H = {h}, H·R = {}", h * 0.25);
+    assert!((h * 0.25 - 1.0).abs() < 0.15, "H = {h}");
+}
