@@ -168,3 +168,49 @@ fn shell_energy_rejects_bad_input() {
     out.expect_code(1);
     assert!(out.stderr.contains("--poisson 0.7"), "{}", out.stderr);
 }
+
+#[test]
+fn director_cylinder_on_the_checkerboard_grid_beats_the_averaged_operator() {
+    // The cylinder of radius ½ at 45° to the lines of an 8 × 8
+    // alternating-diagonal grid: the director operator's rms distance to
+    // the exact surface is a fifth of the averaged operator's (measured
+    // 0.012 against 0.056 in the shell-koiter test of the same case).
+    let rms = |operator: &str| {
+        let dir = tempfile::tempdir().unwrap();
+        let op = format!("shape_operator=\"{operator}\"");
+        let report = run_scene(
+            "square_growth_cylinder.toml",
+            dir.path(),
+            &[
+                "mesh.nx=8",
+                "mesh.ny=8",
+                "mesh.diagonals=\"alternating\"",
+                "rest.direction=[1.0, 1.0]",
+                &op,
+            ],
+        );
+        report["result"]["analysis"]["rms_distance"]
+            .as_f64()
+            .unwrap()
+    };
+    let (director, averaged) = (rms("director_tan"), rms("averaged"));
+    assert!(director < 0.02 && averaged > 0.04, "{director} {averaged}");
+}
+
+#[test]
+fn formulation_ramp_and_halving_keys_are_checked() {
+    let scene = repo_root().join("scenes").join("disk_to_sphere.toml");
+    let path = scene.to_str().unwrap();
+    dreb(&["validate", path]).expect_code(0);
+    for (set, key) in [
+        ("solve.max_step_halvings=31", "solve.max_step_halvings"),
+        // The scene is static: a time ramp is the dynamic key.
+        ("solve.rest_ramp_time=0.5", "solve.rest_ramp_time"),
+        ("shape_operator=\"bogus\"", "shape_operator"),
+        ("solve.rest_ramp=\"cubic\"", "rest_ramp"),
+    ] {
+        let out = dreb(&["validate", path, "--set", set]);
+        out.expect_code(1);
+        assert!(out.stderr.contains(key), "{set}: {}", out.stderr);
+    }
+}
