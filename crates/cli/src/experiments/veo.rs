@@ -825,3 +825,32 @@ fn simulate(
         interrupted,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn load_cases_spread_over_the_benchmark() {
+        assert_eq!(case_indices(40), (0..40).collect::<Vec<_>>());
+        assert_eq!(case_indices(2), vec![0, 39]);
+        assert_eq!(case_indices(4), vec![0, 13, 26, 39]);
+    }
+
+    #[test]
+    fn segments_follow_the_bands() {
+        assert_eq!(bar_segment(0.05), 0.0);
+        assert_eq!(bar_segment(0.1), 1.0);
+        assert_eq!(bar_segment(0.16), 2.0);
+        assert_eq!(bar_segment(0.19), 0.0);
+    }
+
+    #[test]
+    fn median_error_picks_the_middle_and_skips_empty_sets() {
+        let truth = [1.0, 1.0, 1.0, 2.0];
+        let young = [1.1, 1.3, 1.2, 2.0];
+        let m = median_relative_error(&young, &truth, |i| i < 3).unwrap();
+        assert!((m - 0.2).abs() < 1e-12, "{m}");
+        assert!(median_relative_error(&young, &truth, |_| false).is_none());
+    }
+}
