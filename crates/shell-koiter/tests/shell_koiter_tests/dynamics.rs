@@ -300,8 +300,9 @@ fn disk_grows_into_a_sphere() {
 #[test]
 #[ignore = "full resolution (40 rings, 4921 vertices), minutes in release"]
 fn disk_grows_into_a_sphere_at_full_resolution() {
-    // The scene's resolution; reported in docs/shell.md.
+    // The scene's resolution: measured H = 4.023, H·R = 1.0057 (reported in
+    // docs/shell.md). Tolerance: 3 % of 1/R.
     let h = disk_to_sphere_static(40, RestInterpolation::Log, 20);
     println!("40 rings: H = {h}, H·R = {}", h * 0.25);
-    assert!((h * 0.25 - 1.0).abs() < 0.15, "H = {h}");
+    assert!((h * 0.25 - 1.0).abs() < 0.03, "H = {h}");
 }
