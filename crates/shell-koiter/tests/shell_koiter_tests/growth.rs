@@ -909,3 +909,47 @@ fn radial_metric_rejects_a_disk_larger_than_the_sphere() {
         .is_ok()
     );
 }
+
+#[test]
+fn log_ramp_follows_the_conformal_factor_and_checks_its_fraction() {
+    // ā₁ = λ²ā₀ with b̄₀ = 0, b̄₁ = ā₁/R: the log ramp gives λ^{2w}ā₀ and
+    // b̄_w = w ā_w / R; the linear ramp is the entry-wise blend.
+    let mesh = disk(1.0, 3).unwrap();
+    let start = RestForms::no_growth(&mesh, shell_koiter::MidEdgeNormals::AreaWeighted).unwrap();
+    let target = StereographicSphere { radius: 0.25 }
+        .rest_forms(&mesh)
+        .unwrap();
+    let how = shell_koiter::growth::RestInterpolation::Log;
+    let w = 0.3;
+    let ramp = start.interpolate(&target, w, how).unwrap();
+    let x = mesh.positions();
+    for (f, face) in mesh.faces().iter().enumerate() {
+        let c = face.iter().map(|&v| x[v]).sum::<Vector3<f64>>() / 3.0;
+        let lambda = StereographicSphere { radius: 0.25 }.conformal_factor(c.xy());
+        let expected = start.a_bar()[f] * lambda.powf(2.0 * w);
+        assert!(
+            (ramp.a_bar()[f] - expected).norm() < 1e-12 * expected.norm(),
+            "face {f}"
+        );
+        let b = ramp.a_bar()[f] * (w / 0.25);
+        assert!((ramp.b_bar()[f] - b).norm() < 1e-12 * b.norm(), "face {f}");
+    }
+    let linear = shell_koiter::growth::RestInterpolation::Linear;
+    let mid = start.interpolate(&target, 0.5, linear).unwrap();
+    assert!((mid.a_bar()[0] - (start.a_bar()[0] + target.a_bar()[0]) * 0.5).norm() < 1e-15);
+    for bad in [-0.1, 1.5, f64::NAN] {
+        assert!(matches!(
+            start.interpolate(&target, bad, how),
+            Err(shell_koiter::ShellError::InvalidParameter { .. })
+        ));
+    }
+    let other = RestForms::no_growth(
+        &disk(1.0, 2).unwrap(),
+        shell_koiter::MidEdgeNormals::AreaWeighted,
+    )
+    .unwrap();
+    assert!(matches!(
+        start.interpolate(&other, w, how),
+        Err(shell_koiter::ShellError::FieldLength { .. })
+    ));
+}
