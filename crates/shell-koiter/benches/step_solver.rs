@@ -3,7 +3,8 @@
 //! E = 10⁶, ν = 0.3, ρ = 1000), its x = 0 edge pinned, Δt = 1 ms, each step
 //! solved to 10⁻⁶ of its starting gradient norm. Steps follow each other
 //! (the plate keeps falling), so consecutive samples see similar states.
-//! The iteration counts of the first step are printed.
+//! The wall time and iteration count of the first step are printed (on a
+//! loaded machine `-- --profile-time 1` runs just that and one more step).
 
 use std::num::NonZeroUsize;
 
@@ -58,10 +59,14 @@ fn time_step(c: &mut Criterion) {
     group.sample_size(10);
     for (name, solver) in solvers() {
         let mut sim = cantilever(solver);
+        let clock = std::time::Instant::now();
         let first = sim.step(dt).unwrap();
         eprintln!(
-            "{name}: first step {} iterations, {} line-search halvings, ‖∇Φ‖ = {:.2e}",
-            first.newton.iterations, first.newton.line_search_steps, first.newton.gradient_norm
+            "{name}: first step {:.2} s, {} iterations, {} line-search halvings, ‖∇Φ‖ = {:.2e}",
+            clock.elapsed().as_secs_f64(),
+            first.newton.iterations,
+            first.newton.line_search_steps,
+            first.newton.gradient_norm
         );
         group.bench_function(BenchmarkId::new(name, sim.mesh().num_faces()), |b| {
             b.iter(|| sim.step(dt).unwrap())

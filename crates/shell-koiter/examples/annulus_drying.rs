@@ -3,11 +3,14 @@
 //! the shape descriptors of docs/shell.md ("Annulus thickness study").
 //!
 //! `cargo run --release -p shell-koiter --example annulus_drying --
-//! THICKNESS md|iso RINGS DT DURATION [lumped]` prints one JSON line: the
+//! THICKNESS md|iso RINGS DT DURATION [lumped|consistent [STEP_TOL]]` prints
+//! one JSON line (STEP_TOL: the step's relative gradient tolerance, the
+//! scene's 1e-4 by default): the
 //! peak |H| and its time, and at the peak and at the end the area-weighted
 //! mean curvature H, mean principal curvatures κ₁ ≥ κ₂ (of a⁻¹b per face),
 //! mean Gaussian curvature K, the z extent, and the alignment |cos| of the
-//! larger principal direction with x (1: bends along x, 0: along y).
+//! larger principal direction with x on the flat rest sheet (1: bends along
+//! x, 0: along y; 2/π ≈ 0.64 for directions spread evenly).
 //! Material, diffusion, drying and solver settings are the scene's.
 
 use std::time::Instant;
@@ -71,10 +74,13 @@ fn shape(mesh: &TriMesh, x: &[f64]) -> Shape {
         s.kappa_min += area * k2;
         s.gaussian += area * k1 * k2;
         area_sum += area;
-        // The direction of the larger |κ| in the world.
+        // The direction of the larger |κ| on the flat rest sheet (the
+        // material direction; barycentric u mapped by the rest edges).
         let big = if k1.abs() >= k2.abs() { i_max } else { i_min };
         let u = l_inv.transpose() * eig.eigenvectors.column(big);
-        let dir = (e1 * u[0] + e2 * u[1]).normalize();
+        let r = mesh.positions();
+        let (r1, r2) = (r[face[1]] - r[face[0]], r[face[2]] - r[face[0]]);
+        let dir = (r1 * u[0] + r2 * u[1]).normalize();
         let w = area * k1.abs().max(k2.abs());
         s.x_alignment += w * dir.x.abs();
         align_weight += w;
@@ -109,6 +115,7 @@ fn main() {
     let dt: f64 = args[4].parse().expect("dt");
     let duration: f64 = args[5].parse().expect("duration");
     let lumped = args.get(6).is_some_and(|a| a == "lumped");
+    let step_tolerance: f64 = args.get(7).map_or(1e-4, |a| a.parse().expect("tolerance"));
 
     let mesh = generators::annulus(0.01, 0.02, rings).unwrap();
     let n = mesh.num_faces();
@@ -140,7 +147,7 @@ fn main() {
             gradient_tolerance: 1e-6,
             ..NewtonOptions::default()
         },
-        step_relative_tolerance: 1e-4,
+        step_relative_tolerance: step_tolerance,
         projection: PsdProjection::Clamp(0.0),
         ..ShellOptions::default()
     };
