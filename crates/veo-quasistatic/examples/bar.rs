@@ -3,8 +3,15 @@
 //! the Lamé field on the training frames, evaluated on the test frames with
 //! the distances of thesis Table 4.1.
 //!
-//! `cargo run --release -p veo-quasistatic --example bar -- SPACING_MM EPOCHS NOISE_MM`
-//! (defaults 5, 60, 0).
+//! `cargo run --release -p veo-quasistatic --example bar -- SPACING_MM EPOCHS NOISE_MM [flags]`
+//! (defaults 5, 60, 0). Flags:
+//! - `--optimizer adam|lbfgs` (default adam) for both fits;
+//! - `--split seeded|nozzle`: the seeded 30/10 split (seed 7, default) or
+//!   train on nozzle x < 140 mm and test on the rest;
+//! - `--fine`: observations from the bar at half the spacing (another
+//!   jitter seed), carried to this cloud by nearest rest points (variant c);
+//! - `--smoothness β`: weight of the neighbourhood smoothness term (default 0);
+//! - `--homogeneous-epochs N` (default 30).
 
 use std::time::Instant;
 
@@ -13,17 +20,109 @@ use veo_quasistatic::bar::{self, Bar};
 use veo_quasistatic::metrics::table_4_1;
 use veo_quasistatic::{
     ElasticObject, ForwardOptions, Grouping, LameField, Learner, LearningOptions, Loads,
-    ObjectOptions, Observation, Simulator,
+    ObjectOptions, Observation, Optimizer, Simulator,
 };
 
+struct Args {
+    spacing: f64,
+    epochs: usize,
+    noise: f64,
+    optimizer: Optimizer,
+    nozzle_split: bool,
+    fine: bool,
+    smoothness: f64,
+    homogeneous_epochs: usize,
+}
+
+fn parse_args() -> Result<Args, Box<dyn std::error::Error>> {
+    let mut positional = Vec::new();
+    let mut args = Args {
+        spacing: 5e-3,
+        epochs: 60,
+        noise: 0.0,
+        optimizer: Optimizer::Adam,
+        nozzle_split: false,
+        fine: false,
+        smoothness: 0.0,
+        homogeneous_epochs: 30,
+    };
+    let mut it = std::env::args().skip(1);
+    while let Some(a) = it.next() {
+        let mut value = || it.next().ok_or(format!("{a} needs a value"));
+        match a.as_str() {
+            "--optimizer" => {
+                args.optimizer = match value()?.as_str() {
+                    "adam" => Optimizer::Adam,
+                    "lbfgs" => Optimizer::lbfgs(),
+                    other => return Err(format!("unknown optimizer {other}").into()),
+                }
+            }
+            "--split" => {
+                args.nozzle_split = match value()?.as_str() {
+                    "seeded" => false,
+                    "nozzle" => true,
+                    other => return Err(format!("unknown split {other}").into()),
+                }
+            }
+            "--fine" => args.fine = true,
+            "--smoothness" => args.smoothness = value()?.parse()?,
+            "--homogeneous-epochs" => args.homogeneous_epochs = value()?.parse()?,
+            _ => positional.push(a.parse::<f64>()?),
+        }
+    }
+    if let Some(&h) = positional.first() {
+        args.spacing = h * 1e-3;
+    }
+    if let Some(&e) = positional.get(1) {
+        args.epochs = e as usize;
+    }
+    if let Some(&s) = positional.get(2) {
+        args.noise = s * 1e-3;
+    }
+    Ok(args)
+}
+
+/// Equilibria of the 40 load cases under the bar's true field, warm-started
+/// from case to case; returns the bar's rest positions and the equilibria.
+fn ground_truth(bar: &Bar) -> Result<Vec<Vec<Vector3<f64>>>, Box<dyn std::error::Error>> {
+    let n = bar.len();
+    let truth = LameField::from_young_poisson(&bar.young, &vec![bar.poisson; n])?;
+    let object = ElasticObject::try_new(
+        bar.positions.clone(),
+        truth.clone(),
+        &ObjectOptions::default(),
+    )?
+    .with_surface(bar.surface.clone())?
+    .with_fixed(bar.clamped.clone())?;
+    let simulator = Simulator::try_new(object, ForwardOptions::default())?;
+    let start = Instant::now();
+    let mut observed = Vec::with_capacity(bar::NUM_LOAD_CASES);
+    let mut y = simulator.object().rest_positions().to_vec();
+    let mut iterations = 0;
+    for (t, case) in bar.load_cases()?.iter().enumerate() {
+        let f = bar.forces(case)?;
+        let r = simulator.solve(
+            &truth,
+            &Loads {
+                forces: &f,
+                targets: &[],
+            },
+            t,
+            &mut y,
+        )?;
+        iterations += r.iterations;
+        observed.push(y.clone());
+    }
+    println!(
+        "ground truth on {n} points: 40 frames, {iterations} Newton iterations, {:.1} s",
+        start.elapsed().as_secs_f64()
+    );
+    Ok(observed)
+}
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let args: Vec<f64> = std::env::args()
-        .skip(1)
-        .map(|a| a.parse().expect("number"))
-        .collect();
-    let spacing = args.first().copied().unwrap_or(5.0) * 1e-3;
-    let epochs = args.get(1).copied().unwrap_or(60.0) as usize;
-    let noise = args.get(2).copied().unwrap_or(0.0) * 1e-3;
+    let args = parse_args()?;
+    let (spacing, epochs, noise) = (args.spacing, args.epochs, args.noise);
 
     let bar = Bar::with_spacing(spacing, 0.2, 1)?;
     let n = bar.len();
@@ -42,28 +141,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .map(|c| bar.forces(c))
         .collect::<Result<_, _>>()?;
 
-    let start = Instant::now();
-    let mut observed = Vec::with_capacity(forces.len());
-    let mut y = simulator.object().rest_positions().to_vec();
-    for (t, f) in forces.iter().enumerate() {
-        let r = simulator.solve(
-            &truth,
-            &Loads {
-                forces: f,
-                targets: &[],
-            },
-            t,
-            &mut y,
-        )?;
-        observed.push(y.clone());
-        if t < 3 {
-            println!("frame {t}: {r:?}");
-        }
-    }
-    println!(
-        "points {n}, ground truth of 40 frames: {:.1} s",
-        start.elapsed().as_secs_f64()
-    );
+    let observed = if args.fine {
+        let fine = Bar::with_spacing(spacing / 2.0, 0.2, 2)?;
+        ground_truth(&fine)?
+            .iter()
+            .map(|y| bar::transfer_displacements(&fine.positions, y, &bar.positions))
+            .collect::<Result<Vec<_>, _>>()?
+    } else {
+        ground_truth(&bar)?
+    };
     let peak = observed
         .iter()
         .map(|y| {
@@ -73,7 +159,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 .fold(0.0, f64::max)
         })
         .fold(0.0, f64::max);
-    println!("largest displacement {:.1} mm", peak * 1e3);
+    println!("points {n}, largest displacement {:.1} mm", peak * 1e3);
     let observed: Vec<Vec<Vector3<f64>>> = if noise > 0.0 {
         observed
             .iter()
@@ -84,7 +170,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         observed
     };
 
-    let (train, test) = bar::seeded_split(7);
+    let (train, test) = if args.nozzle_split {
+        bar::nozzle_split(&cases)
+    } else {
+        bar::seeded_split(7)
+    };
+    println!("train {train:?}\ntest {test:?}");
     let observation = |t: usize| Observation {
         frame: t,
         observed: &observed[t],
@@ -126,10 +217,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let homogeneous = learner.learn(
         &initial,
         &LearningOptions {
-            epochs: 30,
+            epochs: args.homogeneous_epochs,
             learning_rate: 0.1,
             learning_rate_decay: 0.93,
             grouping: Grouping::Homogeneous,
+            optimizer: args.optimizer,
             ..LearningOptions::default()
         },
     )?;
@@ -148,15 +240,25 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             epochs,
             learning_rate: 0.05,
             learning_rate_decay: 0.99,
+            smoothness: args.smoothness,
+            optimizer: args.optimizer,
             ..LearningOptions::default()
         },
     )?;
     let seconds = timer.elapsed().as_secs_f64();
     println!(
-        "per-point fit: {epochs} epochs, {seconds:.1} s, loss {:.3e} -> {:.3e}",
+        "per-point fit: {} of {epochs} epochs, {seconds:.1} s, loss {:.3e} -> {:.3e}",
+        learned.epochs,
         learned.loss_history[0],
         learned.loss_history.last().unwrap()
     );
+    let history: Vec<String> = learned
+        .loss_history
+        .iter()
+        .step_by(learned.loss_history.len().div_ceil(20).max(1))
+        .map(|l| format!("{l:.2e}"))
+        .collect();
+    println!("loss history (sampled): {}", history.join(" "));
     print("learned", &evaluate(&learned.lame)?);
 
     let young = learned.lame.young_moduli();

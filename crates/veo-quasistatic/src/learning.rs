@@ -45,6 +45,7 @@ use rayon::prelude::*;
 
 use crate::error::{Result, VeoError};
 use crate::forward::{HessianKind, Loads, ResolvedLoads, Simulator, Workspace, flatten, unflatten};
+use crate::lbfgs::Lbfgs;
 use crate::material::LameField;
 use crate::neo_hookean;
 
@@ -70,10 +71,46 @@ pub enum Grouping {
     Labels(Vec<usize>),
 }
 
+/// The optimiser of [`Learner::learn`], over θ = (log μ, log λ) per group.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum Optimizer {
+    /// Adam (the thesis' optimiser): one step per epoch with
+    /// [`LearningOptions::learning_rate`], decayed by
+    /// [`LearningOptions::learning_rate_decay`] after every epoch.
+    #[default]
+    Adam,
+    /// Limited-memory BFGS (Nocedal & Wright, Alg. 7.4–7.5) on the same
+    /// loss and adjoint gradient, with a backtracking Armijo line search.
+    /// An "epoch" is one iteration (one accepted step; a rejected trial costs
+    /// one more loss-gradient pass). The first step, taken along −∇, and every
+    /// step after are capped at `max_step` in the ∞-norm of θ (a factor
+    /// e^max_step on any μᵢ or λᵢ), so the forward solves stay in reach of
+    /// their warm starts; a trial whose forward solve fails is backtracked
+    /// like one that increases the loss. The run stops early when no step
+    /// length in 20 halvings decreases the loss.
+    Lbfgs {
+        /// Correction pairs kept (m, typically 5–20).
+        memory: usize,
+        /// Largest change of any log parameter in one step.
+        max_step: f64,
+    },
+}
+
+impl Optimizer {
+    /// L-BFGS with 10 pairs and steps of at most 0.5 in log space.
+    pub fn lbfgs() -> Self {
+        Self::Lbfgs {
+            memory: 10,
+            max_step: 0.5,
+        }
+    }
+}
+
 /// Options of [`Learner::learn`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct LearningOptions {
-    /// Adam iterations (each one pass over all training frames).
+    /// Iterations: Adam steps (each one pass over all training frames) or
+    /// L-BFGS iterations.
     pub epochs: usize,
     /// Adam step size in log-parameter space.
     pub learning_rate: f64,
@@ -101,11 +138,13 @@ pub struct LearningOptions {
     pub gradient: GradientMethod,
     /// Stop when the loss falls below this value.
     pub loss_tolerance: f64,
+    /// The optimiser (Adam by default).
+    pub optimizer: Optimizer,
 }
 
 impl Default for LearningOptions {
     /// 100 epochs, step 0.05 without decay, β = (0.9, 0.999), ε = 10⁻⁸, wide bounds, no
-    /// smoothness, per-point parameters, adjoint gradients.
+    /// smoothness, per-point parameters, adjoint gradients, Adam.
     fn default() -> Self {
         Self {
             epochs: 100,
@@ -120,6 +159,7 @@ impl Default for LearningOptions {
             grouping: Grouping::PerPoint,
             gradient: GradientMethod::Adjoint,
             loss_tolerance: 0.0,
+            optimizer: Optimizer::Adam,
         }
     }
 }
@@ -298,11 +338,14 @@ impl<'s> Learner<'s> {
         Ok(total)
     }
 
-    /// Minimises the loss with Adam from `initial` (thesis eq. 4.9).
+    /// Minimises the loss from `initial` (thesis eq. 4.9) with
+    /// [`LearningOptions::optimizer`].
     ///
     /// # Errors
     /// [`VeoError::InvalidParameter`] for unusable options or labels of the
-    /// wrong length; the errors of [`loss_gradient`](Self::loss_gradient).
+    /// wrong length; the errors of [`loss_gradient`](Self::loss_gradient)
+    /// (with L-BFGS, a failed forward solve at a line-search trial is
+    /// backtracked instead).
     pub fn learn(&self, initial: &LameField, options: &LearningOptions) -> Result<LearningReport> {
         let start = Instant::now();
         let n = self.simulator.object().len();
@@ -312,37 +355,64 @@ impl<'s> Learner<'s> {
             [options.mu_bounds[0].ln(), options.mu_bounds[1].ln()],
             [options.lambda_bounds[0].ln(), options.lambda_bounds[1].ln()],
         ];
+        let clamp = |theta: &mut [f64]| {
+            for (k, t) in theta.iter_mut().enumerate() {
+                *t = t.clamp(bounds[k % 2][0], bounds[k % 2][1]);
+            }
+        };
         let mut theta = groups.initial(initial);
-        for (k, t) in theta.iter_mut().enumerate() {
-            *t = t.clamp(bounds[k % 2][0], bounds[k % 2][1]);
-        }
-        let mut adam = Adam::new(theta.len());
-        let mut loss_history = Vec::with_capacity(options.epochs + 1);
-        let mut epochs = 0;
-        let mut rate = options.learning_rate;
-        loop {
-            let lame = groups.field(&theta)?;
+        clamp(&mut theta);
+        let evaluate = |theta: &[f64]| -> Result<(f64, Vec<f64>, LameField)> {
+            let lame = groups.field(theta)?;
             let gradient = self.loss_gradient(&lame, options.gradient)?;
             let mut d_theta = groups.chain(&lame, &gradient);
             let smooth =
                 groups.add_smoothness(self.simulator, &lame, options.smoothness, &mut d_theta);
-            let loss = gradient.loss + smooth;
+            Ok((gradient.loss + smooth, d_theta, lame))
+        };
+        let mut loss_history = Vec::with_capacity(options.epochs + 1);
+        let mut epochs = 0;
+        let (mut loss, mut d_theta, mut lame) = evaluate(&theta)?;
+        loss_history.push(loss);
+        let mut adam = Adam::new(theta.len());
+        let mut rate = options.learning_rate;
+        let mut lbfgs = match options.optimizer {
+            Optimizer::Lbfgs { memory, .. } => Some(Lbfgs::new(memory)),
+            Optimizer::Adam => None,
+        };
+        while epochs < options.epochs && loss > options.loss_tolerance {
+            match (&mut lbfgs, options.optimizer) {
+                (Some(memory), Optimizer::Lbfgs { max_step, .. }) => {
+                    let Some(accepted) = memory.iterate(&theta, loss, &d_theta, max_step, |t| {
+                        let mut t = t.to_vec();
+                        clamp(&mut t);
+                        match evaluate(&t) {
+                            Ok(v) => Ok(Some((t, v))),
+                            Err(VeoError::ForwardFailed { .. }) => Ok(None),
+                            Err(e) => Err(e),
+                        }
+                    })?
+                    else {
+                        break;
+                    };
+                    (theta, (loss, d_theta, lame)) = accepted;
+                }
+                _ => {
+                    adam.step(&mut theta, &d_theta, options, rate);
+                    rate *= options.learning_rate_decay;
+                    clamp(&mut theta);
+                    (loss, d_theta, lame) = evaluate(&theta)?;
+                }
+            }
             loss_history.push(loss);
-            if epochs == options.epochs || loss <= options.loss_tolerance {
-                return Ok(LearningReport {
-                    lame,
-                    loss_history,
-                    epochs,
-                    wall_seconds: start.elapsed().as_secs_f64(),
-                });
-            }
-            adam.step(&mut theta, &d_theta, options, rate);
-            rate *= options.learning_rate_decay;
-            for (k, t) in theta.iter_mut().enumerate() {
-                *t = t.clamp(bounds[k % 2][0], bounds[k % 2][1]);
-            }
             epochs += 1;
         }
+        Ok(LearningReport {
+            lame,
+            loss_history,
+            epochs,
+            wall_seconds: start.elapsed().as_secs_f64(),
+        })
     }
 
     fn frame_loss(&self, f: &TrainingFrame<'_>, y: &[Vector3<f64>]) -> f64 {
@@ -726,6 +796,16 @@ fn check_options(options: &LearningOptions) -> Result<()> {
                 reason: "upper bound must be finite and ≥ the lower bound",
             });
         }
+    }
+    if let Optimizer::Lbfgs { memory, max_step } = options.optimizer {
+        if memory == 0 {
+            return Err(VeoError::InvalidParameter {
+                name: "memory",
+                value: 0.0,
+                reason: "L-BFGS needs at least one correction pair",
+            });
+        }
+        positive("max_step", max_step)?;
     }
     if !(options.smoothness.is_finite() && options.smoothness >= 0.0) {
         return Err(VeoError::InvalidParameter {

@@ -12,7 +12,7 @@
 //!   (eq. 4.1) with per-neighbourhood Hessian projection.
 //! - [`learning`]: the loss of eq. 4.8–4.9, its gradient by the adjoint
 //!   method or by the thesis' unrolled Newton approximation (eq. 4.11), and
-//!   Adam over log μ, log λ.
+//!   Adam (or L-BFGS) over log μ, log λ.
 //!
 //!
 //! Data and evaluation:
@@ -40,6 +40,7 @@ pub mod bar;
 pub mod data;
 pub mod error;
 pub mod forward;
+mod lbfgs;
 pub mod learning;
 pub mod material;
 pub mod metrics;
@@ -53,6 +54,7 @@ pub use forward::{
 };
 pub use learning::{
     GradientMethod, Grouping, Learner, LearningOptions, LearningReport, LossGradient, Observation,
+    Optimizer,
 };
 pub use material::{LameField, LameParameters};
 pub use object::{ElasticObject, ObjectOptions};
