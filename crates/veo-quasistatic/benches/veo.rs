@@ -1,16 +1,20 @@
-//! Forward solves (cold and warm), one adjoint gradient and one learning
-//! epoch on a clamped bar, the set-up of the synthetic benchmark
+//! Forward solves (cold and warm), the parts of one Newton iteration
+//! (Hessian assembly with and without the eigenvalue projection, numeric
+//! Cholesky factorisation), one adjoint gradient, one Adam epoch and one
+//! L-BFGS iteration on a clamped bar, the set-up of the synthetic benchmark
 //! (`veo_quasistatic::bar`) at a coarse spacing.
 //!
 //! `VEO_BENCH_SPACING` (mm) sets the spacing: 5 (default, about 3k points)
 //! or 2.5 (the full bar, about 23k points).
 
 use criterion::{Criterion, criterion_group, criterion_main};
+use geom_common::assembly::{Assembler, PsdProjection};
+use geom_common::linear_solver::SparseCholesky;
 use nalgebra::Vector3;
 use veo_quasistatic::bar::Bar;
 use veo_quasistatic::{
-    ElasticObject, ForwardOptions, GradientMethod, LameField, Learner, LearningOptions, Loads,
-    ObjectOptions, Observation, Simulator,
+    ElasticObject, ForwardOptions, GradientMethod, HessianKind, LameField, Learner,
+    LearningOptions, Loads, ObjectOptions, Observation, Optimizer, Simulator,
 };
 
 struct Setup {
@@ -93,6 +97,29 @@ fn benches(c: &mut Criterion) {
             sim.solve(&s.truth, &loads(1), 1, &mut y).expect("solve")
         })
     });
+    // The parts of one Newton iteration at the equilibrium of case 0.
+    let x = veo_quasistatic::forward::flatten(&s.observed[0]);
+    let resolved = sim.resolve_loads(&loads(0), 0).expect("loads");
+    let mut assembler = Assembler::new(sim.pattern().clone());
+    let mut values = sim.pattern().new_values();
+    for (name, kind) in [
+        ("hessian_exact", HessianKind::Exact),
+        (
+            "hessian_projected",
+            HessianKind::Projected {
+                floor: sim.options().projection_floor,
+            },
+        ),
+    ] {
+        let energy = sim.energy(&s.truth, &resolved, kind);
+        group.bench_function(name, |b| {
+            b.iter(|| assembler.hessian_into(&energy, &x, PsdProjection::None, &mut values))
+        });
+    }
+    let mut cholesky = SparseCholesky::from_pattern(sim.pattern()).expect("symbolic");
+    group.bench_function("cholesky_numeric", |b| {
+        b.iter(|| cholesky.factor(&values).expect("factor"))
+    });
     let observations: Vec<Observation<'_>> = (0..s.forces.len())
         .map(|t| Observation {
             frame: t,
@@ -115,6 +142,14 @@ fn benches(c: &mut Criterion) {
     };
     group.bench_function("epoch_4_frames", |b| {
         b.iter(|| all.learn(&start, &epoch).expect("epoch"))
+    });
+    let lbfgs = LearningOptions {
+        epochs: 1,
+        optimizer: Optimizer::lbfgs(),
+        ..LearningOptions::default()
+    };
+    group.bench_function("lbfgs_iteration_4_frames", |b| {
+        b.iter(|| all.learn(&start, &lbfgs).expect("iteration"))
     });
     group.finish();
 }

@@ -11,7 +11,9 @@
 //! - `--fine`: observations from the bar at half the spacing (another
 //!   jitter seed), carried to this cloud by nearest rest points (variant c);
 //! - `--smoothness β`: weight of the neighbourhood smoothness term (default 0);
-//! - `--homogeneous-epochs N` (default 30).
+//! - `--homogeneous-epochs N` (default 30);
+//! - `--poisson-start ν`: start the per-point fit from the homogeneous fit's
+//!   Young's modulus with Poisson's ratio ν instead of the fit's own.
 
 use std::time::Instant;
 
@@ -32,6 +34,7 @@ struct Args {
     fine: bool,
     smoothness: f64,
     homogeneous_epochs: usize,
+    poisson_start: Option<f64>,
 }
 
 fn parse_args() -> Result<Args, Box<dyn std::error::Error>> {
@@ -45,6 +48,7 @@ fn parse_args() -> Result<Args, Box<dyn std::error::Error>> {
         fine: false,
         smoothness: 0.0,
         homogeneous_epochs: 30,
+        poisson_start: None,
     };
     let mut it = std::env::args().skip(1);
     while let Some(a) = it.next() {
@@ -67,6 +71,7 @@ fn parse_args() -> Result<Args, Box<dyn std::error::Error>> {
             "--fine" => args.fine = true,
             "--smoothness" => args.smoothness = value()?.parse()?,
             "--homogeneous-epochs" => args.homogeneous_epochs = value()?.parse()?,
+            "--poisson-start" => args.poisson_start = Some(value()?.parse()?),
             _ => positional.push(a.parse::<f64>()?),
         }
     }
@@ -233,9 +238,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     );
     print("homogeneous", &evaluate(&homogeneous.lame)?);
 
+    let start = match args.poisson_start {
+        Some(nu) => {
+            LameField::from_young_poisson(&vec![homogeneous.lame.get(0).young(); n], &vec![nu; n])?
+        }
+        None => homogeneous.lame.clone(),
+    };
     let timer = Instant::now();
     let learned = learner.learn(
-        &homogeneous.lame,
+        &start,
         &LearningOptions {
             epochs,
             learning_rate: 0.05,

@@ -27,9 +27,14 @@
 //! (\partial^2\Psi/\partial F^2) J_i$ with the constant MLS Jacobian $J_i$,
 //! so projecting the 9×9 $\partial^2\Psi/\partial F^2$ onto eigenvalues
 //! $\ge \varepsilon\mu_i$ already makes the $3(k+1)$-square block positive
-//! semi-definite. That costs one 9×9 eigen-decomposition instead of a
-//! 21×21 one for k = 6 (and is skipped entirely by a Cholesky test when no
-//! eigenvalue is below the floor). The floor is relative to μᵢ because
+//! semi-definite. The eigen-system of the 9×9 matrix is known in closed
+//! form from the singular values of F
+//! ([`neo_hookean::stiffness_eigensystem`]), so the projection costs a 3×3
+//! SVD instead of a 9×9 (or, on the block, a 21×21) numerical
+//! eigen-decomposition. A Cholesky test that skips the projection of PSD
+//! matrices does not help here: the rotation modes have eigenvalue 0 at rest
+//! and ± O(μ · strain) when deformed, so nearly every stencil has an
+//! eigenvalue below the floor. The floor is relative to μᵢ because
 //! ∂²Ψ/∂F² at rest is $\mu I + \dots$, so ε is a fraction of the local
 //! stiffness whatever the units. The remaining null space (rigid motions)
 //! is removed by the fixed points and targets, or else by the Newton solver's
@@ -51,7 +56,7 @@ use nalgebra::{DMatrixViewMut, Matrix3, Vector3};
 
 use crate::error::{Result, VeoError};
 use crate::material::LameField;
-use crate::neo_hookean::{self, project_eigenvalues};
+use crate::neo_hookean;
 use crate::object::ElasticObject;
 
 /// Which neighbourhood Hessian an energy assembles.
@@ -237,10 +242,12 @@ impl ElementEnergy for VeoEnergy<'_> {
         if e < n {
             let F = self.deformation_gradient(e, x_e);
             let lame = self.lame.get(e);
-            let mut h = neo_hookean::stiffness(&F, lame);
-            if let HessianKind::Projected { floor } = self.hessian {
-                project_eigenvalues(&mut h, floor * lame.mu);
-            }
+            let mut h = match self.hessian {
+                HessianKind::Exact => neo_hookean::stiffness(&F, lame),
+                HessianKind::Projected { floor } => {
+                    neo_hookean::projected_stiffness(&F, lame, floor * lame.mu)
+                }
+            };
             h *= self.object.volumes()[e];
             self.object.stencils().hessian_into(e, &h, hess);
         } else {

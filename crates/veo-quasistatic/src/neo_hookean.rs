@@ -146,3 +146,86 @@ pub fn project_eigenvalues(h: &mut Matrix9, floor: f64) -> bool {
     *h = eigen.recompose();
     true
 }
+
+/// The eigen-system of ∂²Ψ/∂F² at `F` (J > 0) in closed form, from the
+/// singular values of F (Teran et al. 2005; Smith et al. 2019): with
+/// $F = U\Sigma V^\top$ (U, V orthogonal, det U det V = 1) the nine
+/// eigenvectors are $\operatorname{vec}(U M V^\top)$ for
+/// - $M = \operatorname{diag}(q)$, q an eigenvector of the 3×3 matrix
+///   $\partial^2\hat\Psi/\partial\sigma_i\partial\sigma_j$, where
+///   $\hat\Psi(\sigma) = \frac{\mu}{2}(\sum\sigma_i^2 - 3) - \mu\log J +
+///   \frac{\lambda}{2}(J-1)^2$, $J = \sigma_1\sigma_2\sigma_3$:
+///   diagonal $\mu + (\mu + \lambda J^2)/\sigma_i^2$, off-diagonal
+///   $\lambda J^2/(\sigma_i\sigma_j) + \lambda(J-1)\sigma_k$;
+/// - $M = (e_ie_j^\top \pm e_je_i^\top)/\sqrt2$ for each pair i < j, with
+///   eigenvalue $\mu \mp (\lambda(J-1) - \mu/J)\,\sigma_k$ (k the third
+///   index; the "twist" and "flip" modes, free of the 1/(σᵢ − σⱼ) of the
+///   general formula).
+///
+/// Returns the eigenvalues and the eigenvectors (over column-major vec(F)).
+#[allow(non_snake_case)]
+pub fn stiffness_eigensystem(
+    F: &Matrix3<f64>,
+    lame: LameParameters,
+) -> ([f64; 9], [SVector<f64, 9>; 9]) {
+    let svd = F.svd(true, true);
+    let (u, v_t) = (svd.u.expect("U requested"), svd.v_t.expect("Vᵀ requested"));
+    // det U det V = sign(det F) = +1 for J > 0, so Ψ(U X Vᵀ) = Ψ(X).
+    let s = svd.singular_values;
+    let (mu, lambda) = (lame.mu, lame.lambda);
+    let J = s[0] * s[1] * s[2];
+    let mut diagonal = Matrix3::zeros();
+    for i in 0..3 {
+        for j in 0..3 {
+            diagonal[(i, j)] = if i == j {
+                mu + (mu + lambda * J * J) / (s[i] * s[i])
+            } else {
+                lambda * J * J / (s[i] * s[j]) + lambda * (J - 1.0) * s[3 - i - j]
+            };
+        }
+    }
+    let scaling = diagonal.symmetric_eigen();
+    let mode = |m: Matrix3<f64>| SVector::<f64, 9>::from_column_slice((u * m * v_t).as_slice());
+    let mut values = [0.0; 9];
+    let mut vectors = [SVector::<f64, 9>::zeros(); 9];
+    for c in 0..3 {
+        values[c] = scaling.eigenvalues[c];
+        vectors[c] = mode(Matrix3::from_diagonal(
+            &scaling.eigenvectors.column(c).into_owned(),
+        ));
+    }
+    let twist_scale = lambda * (J - 1.0) - mu / J;
+    let r = std::f64::consts::FRAC_1_SQRT_2;
+    for (p, (i, j)) in [(0usize, 1usize), (0, 2), (1, 2)].into_iter().enumerate() {
+        let k = 3 - i - j;
+        let mut plus = Matrix3::zeros();
+        plus[(i, j)] = r;
+        plus[(j, i)] = r;
+        let mut minus = Matrix3::zeros();
+        minus[(i, j)] = r;
+        minus[(j, i)] = -r;
+        values[3 + 2 * p] = mu - twist_scale * s[k];
+        vectors[3 + 2 * p] = mode(plus);
+        values[4 + 2 * p] = mu + twist_scale * s[k];
+        vectors[4 + 2 * p] = mode(minus);
+    }
+    (values, vectors)
+}
+
+/// ∂²Ψ/∂F² at `F` with every eigenvalue below `floor` raised to `floor`, by
+/// the closed-form eigen-system of [`stiffness_eigensystem`]: the exact
+/// stiffness plus $\sum_{\ell_a < \text{floor}} (\text{floor} - \ell_a)\,
+/// v_a v_a^\top$. The same matrix as [`project_eigenvalues`] applied to
+/// [`stiffness`], without a 9×9 numerical eigen-decomposition (one 3×3 SVD
+/// and one 3×3 eigen-decomposition instead). Meaningful for J > 0 only.
+#[allow(non_snake_case)]
+pub fn projected_stiffness(F: &Matrix3<f64>, lame: LameParameters, floor: f64) -> Matrix9 {
+    let mut h = stiffness(F, lame);
+    let (values, vectors) = stiffness_eigensystem(F, lame);
+    for (value, v) in values.iter().zip(&vectors) {
+        if *value < floor {
+            h += v * v.transpose() * (floor - value);
+        }
+    }
+    h
+}

@@ -4,8 +4,8 @@ use geom_common::testing::{check_gradient, check_hessian};
 use nalgebra::{Matrix3, SVector};
 use veo_quasistatic::LameParameters;
 use veo_quasistatic::neo_hookean::{
-    energy_density, energy_parameter_derivatives, first_piola, project_eigenvalues, stiffness,
-    stress_parameter_derivatives,
+    energy_density, energy_parameter_derivatives, first_piola, project_eigenvalues,
+    projected_stiffness, stiffness, stiffness_eigensystem, stress_parameter_derivatives,
 };
 
 use super::{random_f, random_rotation};
@@ -119,6 +119,71 @@ fn projection_clamps_eigenvalues_and_keeps_spd_matrices() {
     assert!(h.symmetric_eigenvalues().min() < 0.0);
     assert!(project_eigenvalues(&mut h, 1e-3));
     assert!(h.symmetric_eigenvalues().min() >= 1e-3 * (1.0 - 1e-9));
+}
+
+/// Deformation gradients for the eigen-system tests: random ones near the
+/// identity, a rotated stretch, strong compression, a repeated singular
+/// value (σ₁ = σ₂) and the rest state.
+fn test_gradients() -> Vec<Matrix3<f64>> {
+    let mut fs: Vec<Matrix3<f64>> = (0..6).map(|s| random_f(20 + s, 0.4)).collect();
+    let stretch = Matrix3::from_diagonal(&nalgebra::Vector3::new(1.5, 0.8, 1.1));
+    fs.push(random_rotation(5).matrix() * stretch * random_rotation(6).matrix());
+    fs.push(Matrix3::from_diagonal(&nalgebra::Vector3::new(
+        1.6, 1.6, 0.2,
+    )));
+    fs.push(
+        random_rotation(7).matrix()
+            * Matrix3::from_diagonal(&nalgebra::Vector3::new(0.9, 0.9, 1.3)),
+    );
+    fs.push(Matrix3::identity());
+    fs
+}
+
+#[test]
+fn closed_form_eigensystem_reproduces_the_stiffness() {
+    for (case, f) in test_gradients().iter().enumerate() {
+        let h = stiffness(f, LAME);
+        let (values, vectors) = stiffness_eigensystem(f, LAME);
+        let mut recomposed = nalgebra::SMatrix::<f64, 9, 9>::zeros();
+        for (a, (l, v)) in values.iter().zip(&vectors).enumerate() {
+            recomposed += v * v.transpose() * *l;
+            for (b, w) in vectors.iter().enumerate() {
+                let expected = f64::from(u8::from(a == b));
+                assert!(
+                    (v.dot(w) - expected).abs() < 1e-12,
+                    "case {case}: ⟨v{a}, v{b}⟩"
+                );
+            }
+        }
+        // Round-off of the SVD and of 1/σ²: 1e-10 of the largest entry.
+        let scale = h.amax();
+        assert!(
+            (recomposed - h).amax() < 1e-10 * scale,
+            "case {case}: {:e}",
+            (recomposed - h).amax() / scale
+        );
+    }
+}
+
+#[test]
+fn closed_form_projection_equals_the_numerical_one() {
+    let mut clamped = 0;
+    for (case, f) in test_gradients().iter().enumerate() {
+        for floor in [1e-4 * LAME.mu, 0.3] {
+            let mut numerical = stiffness(f, LAME);
+            clamped += usize::from(project_eigenvalues(&mut numerical, floor));
+            let closed = projected_stiffness(f, LAME, floor);
+            let scale = numerical.amax();
+            assert!(
+                (closed - numerical).amax() < 1e-10 * scale,
+                "case {case}, floor {floor}: {:e}",
+                (closed - numerical).amax() / scale
+            );
+        }
+    }
+    // Not vacuous: most cases have eigenvalues below the floor (the rest
+    // state's rotations have eigenvalue 0).
+    assert!(clamped >= 10, "{clamped}");
 }
 
 #[test]
