@@ -12,6 +12,8 @@
 //!   jitter seed), carried to this cloud by nearest rest points (variant c);
 //! - `--smoothness β`: weight of the neighbourhood smoothness term (default 0);
 //! - `--homogeneous-epochs N` (default 30);
+//! - `--grouping points|layers`: one (μ, λ) per point (default) or per
+//!   lattice layer x = const (a segmentation prior: the bands are layers);
 //! - `--poisson-start ν`: start the per-point fit from the homogeneous fit's
 //!   Young's modulus with Poisson's ratio ν instead of the fit's own.
 
@@ -35,6 +37,7 @@ struct Args {
     smoothness: f64,
     homogeneous_epochs: usize,
     poisson_start: Option<f64>,
+    layers: bool,
 }
 
 fn parse_args() -> Result<Args, Box<dyn std::error::Error>> {
@@ -49,6 +52,7 @@ fn parse_args() -> Result<Args, Box<dyn std::error::Error>> {
         smoothness: 0.0,
         homogeneous_epochs: 30,
         poisson_start: None,
+        layers: false,
     };
     let mut it = std::env::args().skip(1);
     while let Some(a) = it.next() {
@@ -71,6 +75,13 @@ fn parse_args() -> Result<Args, Box<dyn std::error::Error>> {
             "--fine" => args.fine = true,
             "--smoothness" => args.smoothness = value()?.parse()?,
             "--homogeneous-epochs" => args.homogeneous_epochs = value()?.parse()?,
+            "--grouping" => {
+                args.layers = match value()?.as_str() {
+                    "points" => false,
+                    "layers" => true,
+                    other => return Err(format!("unknown grouping {other}").into()),
+                }
+            }
             "--poisson-start" => args.poisson_start = Some(value()?.parse()?),
             _ => positional.push(a.parse::<f64>()?),
         }
@@ -238,6 +249,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     );
     print("homogeneous", &evaluate(&homogeneous.lame)?);
 
+    // Lattice layer x = const of every point (jitter < half a spacing).
+    let layer: Vec<usize> = bar
+        .positions
+        .iter()
+        .map(|p| (p.x / spacing).round() as usize)
+        .collect();
     let start = match args.poisson_start {
         Some(nu) => {
             LameField::from_young_poisson(&vec![homogeneous.lame.get(0).young(); n], &vec![nu; n])?
@@ -253,6 +270,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             learning_rate_decay: 0.99,
             smoothness: args.smoothness,
             optimizer: args.optimizer,
+            grouping: if args.layers {
+                Grouping::Labels(layer.clone())
+            } else {
+                Grouping::PerPoint
+            },
             ..LearningOptions::default()
         },
     )?;
@@ -281,6 +303,21 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         e.sort_by(f64::total_cmp);
         e[e.len() / 2]
     };
+    let layers = layer.iter().max().map_or(0, |m| m + 1);
+    let profile: Vec<String> = (0..layers)
+        .map(|l| {
+            let mut e: Vec<f64> = (0..n)
+                .filter(|&i| layer[i] == l)
+                .map(|i| young[i])
+                .collect();
+            e.sort_by(f64::total_cmp);
+            format!("{:.0}", e[e.len() / 2] * 1e-3)
+        })
+        .collect();
+    println!(
+        "median learned E per layer x = const, kPa: {}",
+        profile.join(" ")
+    );
     let (s0, s1, _) = bar::SOFT_BAND;
     let (h0, h1, _) = bar::STIFF_BAND;
     println!(

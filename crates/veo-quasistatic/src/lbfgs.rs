@@ -113,7 +113,8 @@ impl Lbfgs {
     /// update would make H indefinite).
     fn push(&mut self, s: Vec<f64>, y: Vec<f64>) {
         let sy = dot(&s, &y);
-        if !(sy > 1e-12 * (dot(&s, &s) * dot(&y, &y)).sqrt()) {
+        let curved = sy > 1e-12 * (dot(&s, &s) * dot(&y, &y)).sqrt();
+        if !curved {
             return;
         }
         if self.pairs.len() == self.memory {

@@ -321,3 +321,38 @@ fn lbfgs_options_are_validated() {
         }
     }
 }
+
+#[test]
+fn adjoint_gradient_at_the_default_tolerance_matches_a_tight_solve() {
+    // The learning runs solve frames to the default 1e-7 relative gradient;
+    // their adjoint gradient must agree with the one of tight solves.
+    let tight_options = veo_quasistatic::ForwardOptions {
+        relative_tolerance: 1e-13,
+        absolute_tolerance: 1e-15,
+        ..tight()
+    };
+    let mut gradients = Vec::new();
+    for options in [tight_options, veo_quasistatic::ForwardOptions::default()] {
+        let sim = Simulator::try_new(clamped_block(6, 3, 3, 16), options).unwrap();
+        let n = sim.object().len();
+        let forces = frame_forces(&sim);
+        let observed = observe(&sim, &field(n, |i| (0.8 + 0.01 * i as f64, 1.2)), &forces);
+        let learner = Learner::try_new(&sim, &observations(&forces, &observed)).unwrap();
+        let g = learner
+            .loss_gradient(&field(n, |_| (1.0, 1.1)), GradientMethod::Adjoint)
+            .unwrap();
+        gradients.push((g.loss, [g.d_mu, g.d_lambda].concat()));
+    }
+    let (tight_loss, tight) = &gradients[0];
+    let (loss, loose) = &gradients[1];
+    let norm = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+    let diff: Vec<f64> = tight.iter().zip(loose).map(|(a, b)| a - b).collect();
+    // Gradient error O(tolerance × condition): 1e-4 relative leaves a wide
+    // margin for L-BFGS, whose curvature pairs need a few correct digits.
+    assert!(
+        norm(&diff) < 1e-4 * norm(tight),
+        "{:e}",
+        norm(&diff) / norm(tight)
+    );
+    assert!((loss - tight_loss).abs() < 1e-6 * tight_loss);
+}
