@@ -14,7 +14,7 @@ use nalgebra::Vector3;
 use veo_quasistatic::bar::Bar;
 use veo_quasistatic::{
     ElasticObject, ForwardOptions, GradientMethod, HessianKind, LameField, Learner,
-    LearningOptions, Loads, ObjectOptions, Observation, Optimizer, Simulator,
+    LearningOptions, Loads, ObjectOptions, Observation, Optimizer, Simulator, neo_hookean,
 };
 
 struct Setup {
@@ -116,6 +116,35 @@ fn benches(c: &mut Criterion) {
             b.iter(|| assembler.hessian_into(&energy, &x, PsdProjection::None, &mut values))
         });
     }
+    // The 9×9 projection alone, over the deformation gradients of every
+    // stencil at that equilibrium: numerical eigen-decomposition vs closed
+    // form.
+    let gradients: Vec<_> = (0..sim.object().len())
+        .map(|i| {
+            sim.object()
+                .stencils()
+                .deformation_gradient(i, &s.observed[0])
+        })
+        .collect();
+    let floor = sim.options().projection_floor;
+    group.bench_function("projection_numerical_all_stencils", |b| {
+        b.iter(|| {
+            gradients.iter().enumerate().fold(0.0, |acc, (i, f)| {
+                let lame = s.truth.get(i);
+                let mut h = neo_hookean::stiffness(f, lame);
+                neo_hookean::project_eigenvalues(&mut h, floor * lame.mu);
+                acc + h[(0, 0)]
+            })
+        })
+    });
+    group.bench_function("projection_closed_form_all_stencils", |b| {
+        b.iter(|| {
+            gradients.iter().enumerate().fold(0.0, |acc, (i, f)| {
+                let lame = s.truth.get(i);
+                acc + neo_hookean::projected_stiffness(f, lame, floor * lame.mu)[(0, 0)]
+            })
+        })
+    });
     let mut cholesky = SparseCholesky::from_pattern(sim.pattern()).expect("symbolic");
     group.bench_function("cholesky_numeric", |b| {
         b.iter(|| cholesky.factor(&values).expect("factor"))

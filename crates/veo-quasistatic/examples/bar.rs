@@ -176,6 +176,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         })
         .fold(0.0, f64::max);
     println!("points {n}, largest displacement {:.1} mm", peak * 1e3);
+    let clean = observed.clone();
     let observed: Vec<Vec<Vector3<f64>>> = if noise > 0.0 {
         observed
             .iter()
@@ -203,6 +204,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let training: Vec<Observation<'_>> = train.iter().map(|&t| observation(t)).collect();
     let learner = Learner::try_new(&simulator, &training)?;
     let surface: Vec<usize> = (0..n).filter(|&i| bar.surface[i]).collect();
+    // Table 4.1 against the observations, and (noisy variant) against the
+    // noise-free ones as well.
     let evaluate = |lame: &LameField| -> Result<veo_quasistatic::metrics::Table41, Box<dyn std::error::Error>> {
         let mut simulated = Vec::new();
         let mut y = simulator.object().rest_positions().to_vec();
@@ -211,6 +214,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             simulated.push(y.clone());
         }
         let obs: Vec<Vec<Vector3<f64>>> = test.iter().map(|&t| observed[t].clone()).collect();
+        if noise > 0.0 {
+            let truth: Vec<Vec<Vector3<f64>>> = test.iter().map(|&t| clean[t].clone()).collect();
+            let t = table_4_1(&simulated, &truth, &surface)?;
+            println!(
+                "  against the noise-free observations: average {:.4} mm, p95 {:.4} mm, max {:.4} mm",
+                t.average * 1e3,
+                t.p95_of_frame_averages * 1e3,
+                t.maximum * 1e3
+            );
+        }
         Ok(table_4_1(&simulated, &obs, &surface)?)
     };
     let rest_table = {

@@ -19,9 +19,13 @@ fn equilibrium_balances_the_load_and_warm_starts_save_iterations() {
     let mut y = sim.object().rest_positions().to_vec();
     let cold = sim.solve(&lame, &loads, 0, &mut y).unwrap();
     // Converged on the gradient, or stopped by the step test with the
-    // gradient at its rounding floor (≤ 1e-8 of the load ≈ 0.06).
+    // gradient at its rounding floor: the Armijo test cannot resolve energy
+    // decreases g²/(2k) below the line search's noise allowance
+    // 16 ε_mach |E| ≈ 4e-16 (|E| ≈ 0.12), so with the softest stiffness
+    // k ≈ 1e-2 of this bending block g stalls near √(2k · 4e-16) ≈ 3e-9
+    // (the run stops between 1e-10 and 2e-9 depending on round-off).
     assert!(
-        cold.gradient_norm <= cold.tolerance || (cold.stopped_on_step && cold.gradient_norm < 1e-9),
+        cold.gradient_norm <= cold.tolerance || (cold.stopped_on_step && cold.gradient_norm < 5e-9),
         "{cold:?}"
     );
     // The free end bends down; the clamped points did not move.
