@@ -3,7 +3,8 @@
 //! The loss of frame t is $L_t = \sum_{i\in\partial\Omega}
 //! \|y_{t,i} - x^*_{t,i}\|^2$ (eq. 4.8) over the surface points, with
 //! $y_t$ the forward equilibrium; training minimises $\sum_{t\in T} L_t$
-//! (eq. 4.9), plus an optional smoothness term, with Adam over
+//! (eq. 4.9), plus an optional smoothness term, with Adam (the thesis'
+//! optimiser, default) or L-BFGS ([`Optimizer`]) over
 //! $\theta = (\log\mu, \log\lambda)$ per parameter group.
 //!
 //! ## Gradients
