@@ -33,6 +33,35 @@ impl QuadraticBending {
     /// [`IsometryError::InvalidParameter`] for negative `k` or non-positive
     /// areas of vertices with a Laplacian row.
     pub fn new(stiffness: f64, laplacian: &CotanLaplacian, areas: &[f64]) -> Result<Self> {
+        Self::from_rows(stiffness, laplacian, areas, |_| true)
+    }
+
+    /// The energy of [`new`](Self::new) for the cotangent Laplacian of
+    /// `mesh`, summed over its interior vertices only. A boundary row of `L`
+    /// does not vanish at the flat rest state (it is a boundary term of the
+    /// discrete Laplacian), so with all rows a flat sheet is pulled in at its
+    /// boundary by forces `∝ k / h` that grow under refinement; without them
+    /// the energy vanishes at every affine flat state, as in the hinge form of
+    /// Bergou et al. (sums over interior edges).
+    ///
+    /// # Errors
+    /// As [`new`](Self::new).
+    pub fn interior(stiffness: f64, mesh: &geom_common::TriMesh, areas: &[f64]) -> Result<Self> {
+        let mut boundary = vec![false; mesh.num_vertices()];
+        for &v in mesh.topology().boundary_loops().iter().flatten() {
+            boundary[v] = true;
+        }
+        Self::from_rows(stiffness, &CotanLaplacian::new(mesh), areas, |i| {
+            !boundary[i]
+        })
+    }
+
+    fn from_rows(
+        stiffness: f64,
+        laplacian: &CotanLaplacian,
+        areas: &[f64],
+        keep: impl Fn(usize) -> bool,
+    ) -> Result<Self> {
         if !(stiffness.is_finite() && stiffness >= 0.0) {
             return Err(IsometryError::InvalidParameter {
                 name: "bending stiffness",
@@ -50,7 +79,7 @@ impl QuadraticBending {
         let mut triplets = Vec::new();
         for (i, &area) in areas.iter().enumerate() {
             let (cols, vals) = laplacian.row(i);
-            if cols.is_empty() {
+            if cols.is_empty() || !keep(i) {
                 continue;
             }
             crate::error::positive("area", area)?;

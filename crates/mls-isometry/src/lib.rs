@@ -33,6 +33,7 @@
 //!   for inextensible surfaces*, SGP 2006.
 #![warn(missing_docs, rustdoc::broken_intra_doc_links)]
 
+pub mod benchmark;
 pub mod bending;
 pub mod constraints;
 pub mod dynamics;

@@ -28,7 +28,15 @@
 //!
 //! The matrix's sparsity pattern (constraints sharing a free sample) and
 //! its symbolic Cholesky analysis are computed once and reused as long as
-//! the groups and pins do not change.
+//! the groups and pins do not change. Its numeric factor is reused too, over
+//! iterations and time steps ([`ProjectionOptions::reuse_factor`]): each
+//! system `A δλ = C` with the current `A` is solved by conjugate gradients
+//! preconditioned with the last factor, and `A` is refactored only when that
+//! does not converge within [`ProjectionOptions::max_solver_iterations`]
+//! (or took more than half of them the previous time). The iterates are
+//! those of Fast Projections with inexact solves (relative residual
+//! [`ProjectionOptions::solver_tolerance`]). Reductions are summed in fixed
+//! chunks, so the result does not depend on the number of threads.
 
 use geom_common::linear_solver::{ShiftOptions, ShiftWeights, SparseCholesky};
 use nalgebra::{DMatrix, Matrix3, SymmetricEigen, Vector3};
@@ -64,6 +72,23 @@ pub struct ProjectionOptions {
     pub fallback: bool,
     /// Outer (multiplier) iterations of the fallback.
     pub max_fallback_iterations: usize,
+    /// Relative compliance ε: the constraint-space matrix is
+    /// `A + ε diag(A)`, `A = Δt² J M̃⁻¹ Jᵀ` (default 0). At the isometric
+    /// state the two gradients of eq. 3.2 coincide (`adj(C) = I` at
+    /// `C = I`), so `A` has eigenvalues of the order of the squared
+    /// deviatoric strain; any fixed ε suppresses those corrections (ε = 10⁻⁶
+    /// changed the 0.2 s drop of the small locking square from 0.267 m to
+    /// 0.206 m), so it is off unless asked for.
+    pub regularisation: f64,
+    /// Reuse the Cholesky factor of `A` over iterations and time steps
+    /// (default on): each system is solved by conjugate gradients on the
+    /// current `A`, preconditioned by the last factor, and refactored only
+    /// when that does not converge within `max_solver_iterations`.
+    pub reuse_factor: bool,
+    /// Preconditioned conjugate-gradient iterations before refactoring.
+    pub max_solver_iterations: usize,
+    /// Relative residual `‖A δλ − C‖ / ‖C‖` of the iterative solves.
+    pub solver_tolerance: f64,
 }
 
 impl Default for ProjectionOptions {
@@ -74,6 +99,10 @@ impl Default for ProjectionOptions {
             geometric_stiffness: false,
             fallback: true,
             max_fallback_iterations: 30,
+            regularisation: 0.0,
+            reuse_factor: true,
+            max_solver_iterations: 20,
+            solver_tolerance: 1e-3,
         }
     }
 }
@@ -97,6 +126,11 @@ pub struct ProjectionStats {
     pub converged: bool,
     /// Active obstacle contacts (filled by [`crate::Simulation::project`]).
     pub contacts: usize,
+    /// Numeric factorisations of the constraint-space matrix in Fast
+    /// Projections.
+    pub factorisations: usize,
+    /// Preconditioned conjugate-gradient iterations in Fast Projections.
+    pub solver_iterations: usize,
 }
 
 /// One group of the combined system: set, group in the set, and whether it
@@ -148,6 +182,11 @@ pub struct Projector {
     jacobian: Vec<f64>,
     matrix: Vec<f64>,
     inverse_mass: Vec<Matrix3<f64>>,
+    shift: Vec<f64>,
+    krylov: Krylov,
+    /// The factor is of a matrix too far from the current one (or of the
+    /// fallback's): refactor at the next solve.
+    stale: bool,
 }
 
 impl std::fmt::Debug for Projector {
@@ -437,22 +476,24 @@ impl Layout {
 
     /// `Jᵀ μ` per sample (zero at pinned samples).
     fn transpose_mul(&self, jacobian: &[f64], mu: &[f64], n: usize) -> Vec<Vector3<f64>> {
-        (0..n)
-            .into_par_iter()
-            .map(|a| {
-                let mut u = Vector3::zeros();
-                for &(g, l) in &self.node_groups[self.node_group_off[a]..self.node_group_off[a + 1]]
-                {
-                    let ng = self.group_nodes(g).len();
-                    let jg = &jacobian[self.jac_off[g]..];
-                    for r in 0..self.rows[g] {
-                        let o = r * 3 * ng + 3 * l;
-                        u += Vector3::new(jg[o], jg[o + 1], jg[o + 2]) * mu[self.row_base[g] + r];
-                    }
+        let mut out = vec![Vector3::zeros(); n];
+        self.transpose_mul_into(jacobian, mu, &mut out);
+        out
+    }
+
+    /// `Jᵀ μ` per sample into `out` (zero at pinned samples).
+    fn transpose_mul_into(&self, jacobian: &[f64], mu: &[f64], out: &mut [Vector3<f64>]) {
+        out.par_iter_mut().enumerate().for_each(|(a, u)| {
+            *u = Vector3::zeros();
+            for &(g, l) in &self.node_groups[self.node_group_off[a]..self.node_group_off[a + 1]] {
+                let ng = self.group_nodes(g).len();
+                let jg = &jacobian[self.jac_off[g]..];
+                for r in 0..self.rows[g] {
+                    let o = r * 3 * ng + 3 * l;
+                    *u += Vector3::new(jg[o], jg[o + 1], jg[o + 2]) * mu[self.row_base[g] + r];
                 }
-                u
-            })
-            .collect()
+            }
+        });
     }
 
     /// `J v` per constraint row.
@@ -470,6 +511,32 @@ impl Layout {
                         jg[k] * v[a].x + jg[k + 1] * v[a].y + jg[k + 2] * v[a].z
                     })
                     .sum();
+            }
+        });
+    }
+
+    /// The diagonal of `scale · J Minv Jᵀ`, per constraint row.
+    fn row_diagonal(
+        &self,
+        jacobian: &[f64],
+        inverse_mass: &[Matrix3<f64>],
+        scale: f64,
+        out: &mut [f64],
+    ) {
+        let outs = split_at_offsets(out, &self.row_base);
+        outs.into_par_iter().enumerate().for_each(|(g, o)| {
+            let gn = self.group_nodes(g);
+            let jg = &jacobian[self.jac_off[g]..self.jac_off[g + 1]];
+            for (r, value) in o.iter_mut().enumerate() {
+                *value = scale
+                    * gn.iter()
+                        .enumerate()
+                        .map(|(l, &a)| {
+                            let k = r * 3 * gn.len() + 3 * l;
+                            let j = Vector3::new(jg[k], jg[k + 1], jg[k + 2]);
+                            j.dot(&(inverse_mass[a] * j))
+                        })
+                        .sum::<f64>();
             }
         });
     }
@@ -521,6 +588,91 @@ impl Layout {
         });
     }
 
+    /// `out = scale · J Minv Jᵀ v + shift ∘ v`, matrix-free (`u` is a
+    /// per-sample workspace).
+    #[allow(clippy::too_many_arguments)]
+    fn apply(
+        &self,
+        jacobian: &[f64],
+        inverse_mass: &[Matrix3<f64>],
+        scale: f64,
+        shift: &[f64],
+        v: &[f64],
+        u: &mut [Vector3<f64>],
+        out: &mut [f64],
+    ) {
+        self.transpose_mul_into(jacobian, v, u);
+        u.par_iter_mut()
+            .zip(inverse_mass)
+            .for_each(|(x, minv)| *x = minv * *x);
+        self.mul(jacobian, u, out);
+        out.par_iter_mut()
+            .zip(v)
+            .zip(shift)
+            .for_each(|((o, v), d)| *o = scale * *o + d * v);
+    }
+
+    /// Solves `(scale · J Minv Jᵀ + diag(shift)) x = b` by conjugate
+    /// gradients preconditioned with the current factor (of the same
+    /// operator at an earlier iterate), starting from the preconditioned
+    /// right-hand side. Returns the iterations done, or `None` if the
+    /// relative residual `‖r‖/‖b‖` is not below `tolerance` after
+    /// `max_iterations`.
+    #[allow(clippy::too_many_arguments)]
+    fn preconditioned_cg(
+        &mut self,
+        jacobian: &[f64],
+        inverse_mass: &[Matrix3<f64>],
+        scale: f64,
+        shift: &[f64],
+        b: &[f64],
+        x: &mut [f64],
+        tolerance: f64,
+        max_iterations: usize,
+        work: &mut Krylov,
+    ) -> Option<usize> {
+        let m = b.len();
+        work.resize(m, inverse_mass.len());
+        let Krylov { r, z, p, q, u } = work;
+        let target = tolerance * dot(b, b).sqrt();
+        x.copy_from_slice(b);
+        self.cholesky.solve_in_place(x);
+        self.apply(jacobian, inverse_mass, scale, shift, x, u, q);
+        r.par_iter_mut()
+            .zip(b)
+            .zip(&*q)
+            .for_each(|((r, b), q)| *r = b - q);
+        if dot(r, r).sqrt() <= target {
+            return Some(0);
+        }
+        z.copy_from_slice(r);
+        self.cholesky.solve_in_place(z);
+        p.copy_from_slice(z);
+        let mut rz = dot(r, z);
+        for k in 1..=max_iterations {
+            self.apply(jacobian, inverse_mass, scale, shift, p, u, q);
+            let pq = dot(p, q);
+            if !(pq > 0.0 && rz.is_finite()) {
+                return None;
+            }
+            let alpha = rz / pq;
+            x.par_iter_mut().zip(&*p).for_each(|(x, p)| *x += alpha * p);
+            r.par_iter_mut().zip(&*q).for_each(|(r, q)| *r -= alpha * q);
+            if dot(r, r).sqrt() <= target {
+                return Some(k);
+            }
+            z.copy_from_slice(r);
+            self.cholesky.solve_in_place(z);
+            let rz_next = dot(r, z);
+            let beta = rz_next / rz;
+            rz = rz_next;
+            p.par_iter_mut()
+                .zip(&*z)
+                .for_each(|(p, z)| *p = z + beta * *p);
+        }
+        None
+    }
+
     fn factor(&mut self, matrix: &[f64]) -> Result<()> {
         self.cholesky.factor_with_shift(
             matrix,
@@ -532,6 +684,39 @@ impl Layout {
             },
         )?;
         Ok(())
+    }
+}
+
+/// Length of the chunks of [`dot`].
+const DOT_CHUNK: usize = 2048;
+
+/// `Σ aᵢ bᵢ`, summed per fixed chunk in parallel and then over the chunks in
+/// order, so the result does not depend on the number of threads.
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let partial: Vec<f64> = a
+        .par_chunks(DOT_CHUNK)
+        .zip(b.par_chunks(DOT_CHUNK))
+        .map(|(a, b)| a.iter().zip(b).map(|(x, y)| x * y).sum())
+        .collect();
+    partial.iter().sum()
+}
+
+/// Workspace of [`Layout::preconditioned_cg`].
+#[derive(Default)]
+struct Krylov {
+    r: Vec<f64>,
+    z: Vec<f64>,
+    p: Vec<f64>,
+    q: Vec<f64>,
+    u: Vec<Vector3<f64>>,
+}
+
+impl Krylov {
+    fn resize(&mut self, rows: usize, samples: usize) {
+        for v in [&mut self.r, &mut self.z, &mut self.p, &mut self.q] {
+            v.resize(rows, 0.0);
+        }
+        self.u.resize(samples, Vector3::zeros());
     }
 }
 
@@ -659,16 +844,49 @@ impl Projector {
             } else {
                 plain_inverse_mass(masses, free, &mut self.inverse_mass);
             }
-            layout.assemble(
-                &self.jacobian,
-                &self.inverse_mass,
-                dt2,
-                0.0,
-                &mut self.matrix,
-            );
-            layout.factor(&self.matrix)?;
-            let mut dlambda = self.values.clone();
-            layout.cholesky.solve_in_place(&mut dlambda);
+            self.shift.resize(num_rows, 0.0);
+            layout.row_diagonal(&self.jacobian, &self.inverse_mass, dt2, &mut self.shift);
+            self.shift
+                .iter_mut()
+                .for_each(|d| *d *= options.regularisation);
+            let mut dlambda = vec![0.0; num_rows];
+            let mut solved = false;
+            let reuse = options.reuse_factor && !self.stale && layout.cholesky.is_factored();
+            if reuse
+                && let Some(k) = layout.preconditioned_cg(
+                    &self.jacobian,
+                    &self.inverse_mass,
+                    dt2,
+                    &self.shift,
+                    &self.values,
+                    &mut dlambda,
+                    options.solver_tolerance,
+                    options.max_solver_iterations,
+                    &mut self.krylov,
+                )
+            {
+                stats.solver_iterations += k;
+                // Slow convergence: the factor is getting old.
+                self.stale = 2 * k > options.max_solver_iterations;
+                solved = true;
+            }
+            if !solved {
+                layout.assemble(
+                    &self.jacobian,
+                    &self.inverse_mass,
+                    dt2,
+                    0.0,
+                    &mut self.matrix,
+                );
+                for (&k, d) in layout.diagonal.iter().zip(&self.shift) {
+                    self.matrix[k] += d;
+                }
+                layout.factor(&self.matrix)?;
+                stats.factorisations += 1;
+                self.stale = false;
+                dlambda.copy_from_slice(&self.values);
+                layout.cholesky.solve_in_place(&mut dlambda);
+            }
             let u = layout.transpose_mul(&self.jacobian, &dlambda, n);
             let dx: Vec<Vector3<f64>> = (0..n)
                 .into_par_iter()
@@ -701,6 +919,7 @@ impl Projector {
                 .zip(&dlambda)
                 .for_each(|(l, d)| *l += t * d);
             stats.iterations += 1;
+
             if !v.is_finite() {
                 return Err(diverged(stats.iterations, v, w));
             }
@@ -719,6 +938,8 @@ impl Projector {
         self.lambda = lambda_step;
         if violation > options.tolerance && options.fallback {
             stats.fallback = true;
+            // The fallback factors its own matrices.
+            self.stale = true;
             plain_inverse_mass(masses, free, &mut self.inverse_mass);
             let (v, w, it) = self.augmented_lagrangian(layout, sets, x, &x0, masses, options)?;
             stats.fallback_iterations = it;

@@ -181,3 +181,31 @@ fn sheet_falls_onto_a_sphere_and_stays_outside() {
     let gap = ball.distance(&centre);
     assert!((-1e-2 * scale..1e-2).contains(&gap), "{centre}: {gap}");
 }
+
+#[test]
+fn steps_do_not_depend_on_the_thread_count() {
+    // Factor reuse (conjugate gradients preconditioned by the last factor,
+    // with chunked reductions) and refactorisation: the
+    // positions after 80 steps of a 21 × 21 locking square at tolerance 1e-2
+    // are bitwise equal with one and with three threads.
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let mut sim = mls_isometry::benchmark::locking_square(20, 2, 1e-2).unwrap();
+            let (mut iterations, mut factorisations) = (0, 0);
+            for _ in 0..80 {
+                let stats = sim.step().unwrap().projection;
+                iterations += stats.iterations;
+                factorisations += stats.factorisations;
+            }
+            (sim.positions().to_vec(), (iterations, factorisations))
+        })
+    };
+    let (one, (iterations, _)) = run(1);
+    let (three, _) = run(3);
+    assert!(iterations > 0, "nothing was projected");
+    assert_eq!(one, three);
+}
