@@ -1,7 +1,8 @@
 //! Time per step of the isometric sheet cases of
-//! [`mls_isometry::benchmark`]: the locking square (thesis Fig. 3.1, 1681
-//! samples) and the crushed cylinder (Fig. 3.3, 15000 samples), MLS
-//! constraints on mesh rings, Δt = 10⁻³ s.
+//! [`mls_isometry::benchmark`]: the locking square (thesis Fig. 3.1) with
+//! 1681 and 15129 samples, MLS constraints on mesh rings, Δt = 10⁻³ s. (The
+//! crushed cylinder fails at its first step at tolerance 10⁻³ and is only in
+//! `dreb bench isometry`, which reports the error.)
 //!
 //! `cargo bench -p mls-isometry --bench projection`; the mean Fast
 //! Projections iterations and factorisations per step of the warm-up steps
@@ -9,7 +10,7 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use mls_isometry::StepStats;
-use mls_isometry::benchmark::{CylinderCrush, locking_square};
+use mls_isometry::benchmark::locking_square;
 
 /// Runs `warmup` steps and prints their mean iterations per step.
 fn warm_up(name: &str, warmup: usize, mut step: impl FnMut() -> StepStats) {
@@ -35,12 +36,11 @@ fn bench(c: &mut Criterion) {
         warm_up(&name, 50, || sim.step().unwrap());
         group.bench_function(&name, |b| b.iter(|| sim.step().unwrap()));
     }
-    for ring in [1, 2] {
-        let name = format!("cylinder_crush_15000_ring_{ring}_tol_1e-3");
-        let mut crush = CylinderCrush::new(120, 124, ring, 1e-3, 1.0).unwrap();
-        warm_up(&name, 5, || crush.step().unwrap());
-        group.bench_function(&name, |b| b.iter(|| crush.step().unwrap()));
-    }
+    // The 15129-sample square: its first ten steps need no projection.
+    let name = "locking_square_15129_ring_1_tol_1e-3";
+    let mut sim = locking_square(122, 1, 1e-3).unwrap();
+    warm_up(name, 12, || sim.step().unwrap());
+    group.bench_function(name, |b| b.iter(|| sim.step().unwrap()));
     group.finish();
 }
 

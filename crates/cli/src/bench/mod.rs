@@ -4,6 +4,7 @@ use std::process::ExitCode;
 
 use clap::Subcommand;
 
+mod isometry;
 mod shell;
 
 /// `dreb bench …`.
@@ -11,11 +12,14 @@ mod shell;
 pub enum BenchCommand {
     /// Koiter shell: assembly throughput and one Newton iteration.
     Shell(shell::ShellBenchArgs),
+    /// Isometric sheet: time per step and projection iterations.
+    Isometry(isometry::IsometryBenchArgs),
 }
 
 /// Runs the chosen benchmark.
 pub fn run(command: &BenchCommand) -> anyhow::Result<ExitCode> {
     match command {
         BenchCommand::Shell(args) => shell::run(args),
+        BenchCommand::Isometry(args) => isometry::run(args),
     }
 }

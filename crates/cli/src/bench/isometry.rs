@@ -1,0 +1,183 @@
+//! `dreb bench isometry`: time per step and projection iterations of the
+//! isometric sheet on the 1681- and 15129-sample locking squares and the
+//! 15000-sample crushed cylinder, Δt = 10⁻³ s. The cases are
+//! [`mls_isometry::benchmark`]'s, the same as `cargo bench -p mls-isometry`.
+//! Each case first runs untimed warm-up steps (50 for the small square, 12
+//! for the large one, whose first ten steps need no projection; none for
+//! the cylinder); a case whose projection fails is reported with the error.
+
+use std::process::ExitCode;
+
+use anyhow::Result;
+use mls_isometry::benchmark::{CylinderCrush, locking_square};
+use mls_isometry::{StepStats, error::Result as IsometryResult};
+use serde::Serialize;
+
+/// Options of `dreb bench isometry`.
+#[derive(Debug, clap::Args)]
+pub struct IsometryBenchArgs {
+    /// Timed steps of each case.
+    #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u32).range(1..))]
+    steps: u32,
+    /// Print JSON instead of a table.
+    #[arg(long)]
+    json: bool,
+}
+
+/// One case's measurement.
+#[derive(Debug, Serialize)]
+struct Case {
+    name: String,
+    samples: usize,
+    ring: usize,
+    tolerance: f64,
+    /// Timed steps done (fewer than asked if the projection failed).
+    steps: usize,
+    seconds_per_step: f64,
+    iterations_per_step: f64,
+    factorisations_per_step: f64,
+    solver_iterations_per_step: f64,
+    /// Timed steps that needed the augmented-Lagrangian fallback.
+    fallbacks: usize,
+    /// The error that stopped the case, if any.
+    error: Option<String>,
+}
+
+#[derive(Debug, Serialize)]
+struct Report {
+    /// Whether the binary was built with optimisations.
+    optimized: bool,
+    /// The 1-minute load average when the run started.
+    load_average: Option<f64>,
+    cases: Vec<Case>,
+}
+
+/// Runs `warmup` untimed and `steps` timed steps of `step` and sums them up.
+fn measure(
+    name: String,
+    samples: usize,
+    ring: usize,
+    tolerance: f64,
+    warmup: usize,
+    args: &IsometryBenchArgs,
+    mut step: impl FnMut() -> IsometryResult<StepStats>,
+) -> Case {
+    let mut case = Case {
+        name,
+        samples,
+        ring,
+        tolerance,
+        steps: 0,
+        seconds_per_step: 0.0,
+        iterations_per_step: 0.0,
+        factorisations_per_step: 0.0,
+        solver_iterations_per_step: 0.0,
+        fallbacks: 0,
+        error: None,
+    };
+    for s in 0..warmup + args.steps as usize {
+        match step() {
+            Ok(stats) if s >= warmup => {
+                let p = stats.projection;
+                case.steps += 1;
+                case.seconds_per_step += stats.seconds;
+                case.iterations_per_step += p.iterations as f64;
+                case.factorisations_per_step += p.factorisations as f64;
+                case.solver_iterations_per_step += p.solver_iterations as f64;
+                case.fallbacks += usize::from(p.fallback);
+            }
+            Ok(_) => {}
+            Err(e) => {
+                case.error = Some(e.to_string());
+                break;
+            }
+        }
+    }
+    let n = case.steps.max(1) as f64;
+    case.seconds_per_step /= n;
+    case.iterations_per_step /= n;
+    case.factorisations_per_step /= n;
+    case.solver_iterations_per_step /= n;
+    case
+}
+
+/// Runs the measurements and prints them.
+pub fn run(args: &IsometryBenchArgs) -> Result<ExitCode> {
+    let mut report = Report {
+        optimized: !cfg!(debug_assertions),
+        load_average: load_average(),
+        cases: Vec::new(),
+    };
+    for (cells, ring, tolerance, warmup) in [
+        (40, 2, 1e-2, 50),
+        (40, 2, 1e-3, 50),
+        (122, 1, 1e-3, 12),
+        (122, 2, 1e-3, 12),
+    ] {
+        let mut sim = locking_square(cells, ring, tolerance)?;
+        let samples = sim.positions().len();
+        report.cases.push(measure(
+            "locking_square".into(),
+            samples,
+            ring,
+            tolerance,
+            warmup,
+            args,
+            || sim.step(),
+        ));
+    }
+    let mut crush = CylinderCrush::new(120, 124, 1, 1e-3, 0.1)?;
+    let samples = crush.samples();
+    report.cases.push(measure(
+        "cylinder_crush".into(),
+        samples,
+        1,
+        1e-3,
+        0,
+        args,
+        || crush.step(),
+    ));
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        print_table(&report);
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn load_average() -> Option<f64> {
+    let text = std::fs::read_to_string("/proc/loadavg").ok()?;
+    text.split_whitespace().next()?.parse().ok()
+}
+
+fn print_table(report: &Report) {
+    if !report.optimized {
+        println!("warning: built without optimisations; use `cargo run --release`");
+    }
+    if let Some(load) = report.load_average {
+        println!("load average (1 min): {load:.2}");
+    }
+    println!("Isometric sheet, Δt = 1e-3 s: time and projection work per timed step");
+    println!(
+        "{:>15} {:>8} {:>5} {:>6} {:>6} {:>12} {:>8} {:>8} {:>8} {:>9}",
+        "case", "samples", "ring", "tol", "steps", "time [ms]", "iter", "factor", "cg", "fallback"
+    );
+    for c in &report.cases {
+        println!(
+            "{:>15} {:>8} {:>5} {:>6.0e} {:>6} {:>12.1} {:>8.2} {:>8.2} {:>8.2} {:>9}",
+            c.name,
+            c.samples,
+            c.ring,
+            c.tolerance,
+            c.steps,
+            1e3 * c.seconds_per_step,
+            c.iterations_per_step,
+            c.factorisations_per_step,
+            c.solver_iterations_per_step,
+            c.fallbacks
+        );
+        if let Some(e) = &c.error {
+            println!("{:>15} stopped: {e}", "");
+        }
+    }
+}
