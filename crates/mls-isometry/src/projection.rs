@@ -617,7 +617,7 @@ impl Layout {
     /// operator at an earlier iterate), starting from the preconditioned
     /// right-hand side. Returns the iterations done, or `None` if the
     /// relative residual `‖r‖/‖b‖` is not below `tolerance` after
-    /// `max_iterations`.
+    /// `max_iterations`, or is above 1 at the start.
     #[allow(clippy::too_many_arguments)]
     fn preconditioned_cg(
         &mut self,
@@ -642,8 +642,15 @@ impl Layout {
             .zip(b)
             .zip(&*q)
             .for_each(|((r, b), q)| *r = b - q);
-        if dot(r, r).sqrt() <= target {
+        let initial = dot(r, r).sqrt();
+        if initial <= target {
             return Some(0);
+        }
+        if initial > target / tolerance {
+            // Worse than δλ = 0: the factor is of a too different matrix
+            // (near the isometric state `A` is nearly singular, and its
+            // near-null space moves with `J`).
+            return None;
         }
         z.copy_from_slice(r);
         self.cholesky.solve_in_place(z);
