@@ -852,10 +852,14 @@ impl Projector {
                 plain_inverse_mass(masses, free, &mut self.inverse_mass);
             }
             self.shift.resize(num_rows, 0.0);
-            layout.row_diagonal(&self.jacobian, &self.inverse_mass, dt2, &mut self.shift);
-            self.shift
-                .iter_mut()
-                .for_each(|d| *d *= options.regularisation);
+            if options.regularisation == 0.0 {
+                self.shift.fill(0.0);
+            } else {
+                layout.row_diagonal(&self.jacobian, &self.inverse_mass, dt2, &mut self.shift);
+                self.shift
+                    .iter_mut()
+                    .for_each(|d| *d *= options.regularisation);
+            }
             let mut dlambda = vec![0.0; num_rows];
             let mut solved = false;
             let reuse = options.reuse_factor && !self.stale && layout.cholesky.is_factored();

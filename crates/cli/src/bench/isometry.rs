@@ -19,6 +19,9 @@ pub struct IsometryBenchArgs {
     /// Timed steps of each case.
     #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u32).range(1..))]
     steps: u32,
+    /// Only the cases with at most this many samples.
+    #[arg(long)]
+    max_samples: Option<usize>,
     /// Print JSON instead of a table.
     #[arg(long)]
     json: bool,
@@ -108,12 +111,16 @@ pub fn run(args: &IsometryBenchArgs) -> Result<ExitCode> {
         load_average: load_average(),
         cases: Vec::new(),
     };
+    let max_samples = args.max_samples.unwrap_or(usize::MAX);
     for (cells, ring, tolerance, warmup) in [
         (40, 2, 1e-2, 50),
         (40, 2, 1e-3, 50),
         (122, 1, 1e-3, 12),
         (122, 2, 1e-3, 12),
     ] {
+        if (cells + 1) * (cells + 1) > max_samples {
+            continue;
+        }
         let mut sim = locking_square(cells, ring, tolerance)?;
         let samples = sim.positions().len();
         report.cases.push(measure(
@@ -126,17 +133,19 @@ pub fn run(args: &IsometryBenchArgs) -> Result<ExitCode> {
             || sim.step(),
         ));
     }
-    let mut crush = CylinderCrush::new(120, 124, 1, 1e-3, 0.1)?;
-    let samples = crush.samples();
-    report.cases.push(measure(
-        "cylinder_crush".into(),
-        samples,
-        1,
-        1e-3,
-        0,
-        args,
-        || crush.step(),
-    ));
+    if 120 * 125 <= max_samples {
+        let mut crush = CylinderCrush::new(120, 124, 1, 1e-3, 0.1)?;
+        let samples = crush.samples();
+        report.cases.push(measure(
+            "cylinder_crush".into(),
+            samples,
+            1,
+            1e-3,
+            0,
+            args,
+            || crush.step(),
+        ));
+    }
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {

@@ -17,41 +17,44 @@ fn momentum(x: &[Vector3<f64>], m: &[f64]) -> Vector3<f64> {
 #[test]
 fn one_projection_conserves_linear_momentum() {
     // No pins, no gravity: every constraint is translation invariant, so
-    // Σ m Δx = −Δt² Σ_a (Jᵀδλ)_a = 0 (to round-off, 1e-12 relative).
+    // Σ m Δx = −Δt² Σ_a (Jᵀδλ)_a = 0 (to round-off, 1e-12 relative), with or
+    // without the compliance shift.
     let mesh = sheet(1.0, 6, 0.3, 2);
     let (samples, c) = mls(&mesh, 1);
     let m = samples.masses();
-    let mut x = perturbed(&onto_cylinder(samples.rest_positions(), 0.6), 0.01, 4);
-    let before = momentum(&x, m);
-    let mut p = Projector::new();
-    let options = ProjectionOptions {
-        tolerance: 1e-2,
-        fallback: false,
-        ..Default::default()
-    };
-    let stats = p
-        .project(&[&c], &mut x, m, &vec![true; m.len()], 1e-3, &options, 0)
-        .unwrap();
-    assert!(
-        stats.iterations >= 1 && stats.violation < stats.initial_violation,
-        "{stats:?}"
-    );
-    let moved: f64 = x
-        .iter()
-        .zip(&perturbed(
-            &onto_cylinder(samples.rest_positions(), 0.6),
-            0.01,
-            4,
-        ))
-        .map(|(a, b)| (a - b).norm())
-        .fold(0.0, f64::max);
+    let start = perturbed(&onto_cylinder(samples.rest_positions(), 0.6), 0.01, 4);
     let total: f64 = m.iter().sum();
-    assert!(
-        (momentum(&x, m) - before).norm() < 1e-12 * total * moved.max(1.0),
-        "{} vs {}",
-        momentum(&x, m),
-        before
-    );
+    for regularisation in [0.0, 1e-6] {
+        let mut p = Projector::new();
+        let options = ProjectionOptions {
+            tolerance: 1e-2,
+            fallback: false,
+            regularisation,
+            ..Default::default()
+        };
+        // The second projection starts from the same state with the last
+        // factor of the first, which it tries as a preconditioner first.
+        for _ in 0..2 {
+            let mut x = start.clone();
+            let stats = p
+                .project(&[&c], &mut x, m, &vec![true; m.len()], 1e-3, &options, 0)
+                .unwrap();
+            assert!(
+                stats.iterations >= 1 && stats.violation < stats.initial_violation,
+                "{stats:?}"
+            );
+            let moved: f64 = x
+                .iter()
+                .zip(&start)
+                .map(|(a, b)| (a - b).norm())
+                .fold(0.0, f64::max);
+            let drift = (momentum(&x, m) - momentum(&start, m)).norm();
+            assert!(
+                drift < 1e-12 * total * moved.max(1.0),
+                "ε = {regularisation}: drift {drift:e}"
+            );
+        }
+    }
 }
 
 #[test]
