@@ -212,3 +212,25 @@ fn steps_do_not_depend_on_the_thread_count() {
     assert!(iterations > 0, "nothing was projected");
     assert_eq!(one, three);
 }
+
+#[test]
+fn interior_bending_vanishes_at_flat_states_where_all_rows_do_not() {
+    // An affine flat image of a jittered sheet (stretched, sheared, rotated,
+    // moved): the interior energy and its gradient vanish (1e-12 relative to
+    // the all-rows energy's gradient), the all-rows energy pulls the
+    // boundary; a bent state has interior energy.
+    let mesh = sheet(1.0, 8, 0.3, 7);
+    let areas = geom_common::laplacian::barycentric_areas(&mesh);
+    let k = bending_modulus(1e6, 1e-3, 0.3);
+    let all = QuadraticBending::new(k, &CotanLaplacian::new(&mesh), &areas).unwrap();
+    let interior = QuadraticBending::interior(k, &mesh, &areas).unwrap();
+    let a = nalgebra::Matrix3::new(1.2, 0.3, 0.0, -0.1, 0.9, 0.0, 0.0, 0.0, 1.0);
+    let y: Vec<Vector3<f64>> = rigid(mesh.positions()).iter().map(|p| a * p).collect();
+    let norm = |g: &[Vector3<f64>]| g.iter().map(|v| v.norm()).fold(0.0, f64::max);
+    let reference = norm(&all.gradient(&y));
+    assert!(reference > 0.0 && all.energy(&y) > 0.0);
+    assert!(norm(&interior.gradient(&y)) < 1e-12 * reference);
+    assert!(interior.energy(&y).abs() < 1e-12 * all.energy(&y));
+    // It still bends: a cylinder wrap has interior energy.
+    assert!(interior.energy(&onto_cylinder(mesh.positions(), 0.5)) > 0.0);
+}
