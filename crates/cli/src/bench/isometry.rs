@@ -37,6 +37,10 @@ struct Case {
     /// Timed steps done (fewer than asked if the projection failed).
     steps: usize,
     seconds_per_step: f64,
+    /// Process CPU time (user + system, all threads) per step, if
+    /// `/proc/self/stat` is readable: less sensitive to other load than the
+    /// wall time.
+    cpu_seconds_per_step: Option<f64>,
     iterations_per_step: f64,
     factorisations_per_step: f64,
     solver_iterations_per_step: f64,
@@ -72,6 +76,7 @@ fn measure(
         tolerance,
         steps: 0,
         seconds_per_step: 0.0,
+        cpu_seconds_per_step: Some(0.0),
         iterations_per_step: 0.0,
         factorisations_per_step: 0.0,
         solver_iterations_per_step: 0.0,
@@ -79,9 +84,15 @@ fn measure(
         error: None,
     };
     for s in 0..warmup + args.steps as usize {
+        let cpu = cpu_seconds();
         match step() {
             Ok(stats) if s >= warmup => {
                 let p = stats.projection;
+                case.cpu_seconds_per_step = case
+                    .cpu_seconds_per_step
+                    .zip(cpu)
+                    .zip(cpu_seconds())
+                    .map(|((sum, start), end)| sum + end - start);
                 case.steps += 1;
                 case.seconds_per_step += stats.seconds;
                 case.iterations_per_step += p.iterations as f64;
@@ -98,6 +109,7 @@ fn measure(
     }
     let n = case.steps.max(1) as f64;
     case.seconds_per_step /= n;
+    case.cpu_seconds_per_step = case.cpu_seconds_per_step.map(|t| t / n);
     case.iterations_per_step /= n;
     case.factorisations_per_step /= n;
     case.solver_iterations_per_step /= n;
@@ -154,6 +166,17 @@ pub fn run(args: &IsometryBenchArgs) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+/// User + system CPU time of this process (`/proc/self/stat`, clock ticks
+/// of 10 ms).
+fn cpu_seconds() -> Option<f64> {
+    let text = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // Fields after the parenthesised command name: state is field 3, utime
+    // and stime are fields 14 and 15.
+    let fields: Vec<&str> = text.rsplit(')').next()?.split_whitespace().collect();
+    let ticks = |i: usize| fields.get(i)?.parse::<f64>().ok();
+    Some((ticks(11)? + ticks(12)?) / 100.0)
+}
+
 fn load_average() -> Option<f64> {
     let text = std::fs::read_to_string("/proc/loadavg").ok()?;
     text.split_whitespace().next()?.parse().ok()
@@ -168,18 +191,29 @@ fn print_table(report: &Report) {
     }
     println!("Isometric sheet, Δt = 1e-3 s: time and projection work per timed step");
     println!(
-        "{:>15} {:>8} {:>5} {:>6} {:>6} {:>12} {:>8} {:>8} {:>8} {:>9}",
-        "case", "samples", "ring", "tol", "steps", "time [ms]", "iter", "factor", "cg", "fallback"
+        "{:>15} {:>8} {:>5} {:>6} {:>6} {:>12} {:>12} {:>8} {:>8} {:>8} {:>9}",
+        "case",
+        "samples",
+        "ring",
+        "tol",
+        "steps",
+        "time [ms]",
+        "CPU [ms]",
+        "iter",
+        "factor",
+        "cg",
+        "fallback"
     );
     for c in &report.cases {
         println!(
-            "{:>15} {:>8} {:>5} {:>6.0e} {:>6} {:>12.1} {:>8.2} {:>8.2} {:>8.2} {:>9}",
+            "{:>15} {:>8} {:>5} {:>6.0e} {:>6} {:>12.1} {:>12.0} {:>8.2} {:>8.2} {:>8.2} {:>9}",
             c.name,
             c.samples,
             c.ring,
             c.tolerance,
             c.steps,
             1e3 * c.seconds_per_step,
+            1e3 * c.cpu_seconds_per_step.unwrap_or(f64::NAN),
             c.iterations_per_step,
             c.factorisations_per_step,
             c.solver_iterations_per_step,
