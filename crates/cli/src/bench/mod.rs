@@ -4,6 +4,7 @@ use std::process::ExitCode;
 
 use clap::Subcommand;
 
+mod isometry;
 mod shell;
 mod veo;
 
@@ -15,6 +16,8 @@ pub enum BenchCommand {
     /// Virtual elastic objects: forward frames cold and warm, one adjoint
     /// gradient and one learning epoch on the clamped bar.
     Veo(veo::VeoBenchArgs),
+    /// Isometric sheet: time per step and projection iterations.
+    Isometry(isometry::IsometryBenchArgs),
 }
 
 /// Runs the chosen benchmark.
@@ -22,5 +25,6 @@ pub fn run(command: &BenchCommand) -> anyhow::Result<ExitCode> {
     match command {
         BenchCommand::Shell(args) => shell::run(args),
         BenchCommand::Veo(args) => veo::run(args),
+        BenchCommand::Isometry(args) => isometry::run(args),
     }
 }

@@ -17,41 +17,44 @@ fn momentum(x: &[Vector3<f64>], m: &[f64]) -> Vector3<f64> {
 #[test]
 fn one_projection_conserves_linear_momentum() {
     // No pins, no gravity: every constraint is translation invariant, so
-    // Σ m Δx = −Δt² Σ_a (Jᵀδλ)_a = 0 (to round-off, 1e-12 relative).
+    // Σ m Δx = −Δt² Σ_a (Jᵀδλ)_a = 0 (to round-off, 1e-12 relative), with or
+    // without the compliance shift.
     let mesh = sheet(1.0, 6, 0.3, 2);
     let (samples, c) = mls(&mesh, 1);
     let m = samples.masses();
-    let mut x = perturbed(&onto_cylinder(samples.rest_positions(), 0.6), 0.01, 4);
-    let before = momentum(&x, m);
-    let mut p = Projector::new();
-    let options = ProjectionOptions {
-        tolerance: 1e-2,
-        fallback: false,
-        ..Default::default()
-    };
-    let stats = p
-        .project(&[&c], &mut x, m, &vec![true; m.len()], 1e-3, &options, 0)
-        .unwrap();
-    assert!(
-        stats.iterations >= 1 && stats.violation < stats.initial_violation,
-        "{stats:?}"
-    );
-    let moved: f64 = x
-        .iter()
-        .zip(&perturbed(
-            &onto_cylinder(samples.rest_positions(), 0.6),
-            0.01,
-            4,
-        ))
-        .map(|(a, b)| (a - b).norm())
-        .fold(0.0, f64::max);
+    let start = perturbed(&onto_cylinder(samples.rest_positions(), 0.6), 0.01, 4);
     let total: f64 = m.iter().sum();
-    assert!(
-        (momentum(&x, m) - before).norm() < 1e-12 * total * moved.max(1.0),
-        "{} vs {}",
-        momentum(&x, m),
-        before
-    );
+    for regularisation in [0.0, 1e-6] {
+        let mut p = Projector::new();
+        let options = ProjectionOptions {
+            tolerance: 1e-2,
+            fallback: false,
+            regularisation,
+            ..Default::default()
+        };
+        // The second projection starts from the same state with the last
+        // factor of the first, which it tries as a preconditioner first.
+        for _ in 0..2 {
+            let mut x = start.clone();
+            let stats = p
+                .project(&[&c], &mut x, m, &vec![true; m.len()], 1e-3, &options, 0)
+                .unwrap();
+            assert!(
+                stats.iterations >= 1 && stats.violation < stats.initial_violation,
+                "{stats:?}"
+            );
+            let moved: f64 = x
+                .iter()
+                .zip(&start)
+                .map(|(a, b)| (a - b).norm())
+                .fold(0.0, f64::max);
+            let drift = (momentum(&x, m) - momentum(&start, m)).norm();
+            assert!(
+                drift < 1e-12 * total * moved.max(1.0),
+                "ε = {regularisation}: drift {drift:e}"
+            );
+        }
+    }
 }
 
 #[test]
@@ -180,4 +183,54 @@ fn sheet_falls_onto_a_sphere_and_stays_outside() {
     let centre = sim.positions()[(8 + 1) * 4 + 4];
     let gap = ball.distance(&centre);
     assert!((-1e-2 * scale..1e-2).contains(&gap), "{centre}: {gap}");
+}
+
+#[test]
+fn steps_do_not_depend_on_the_thread_count() {
+    // Factor reuse (conjugate gradients preconditioned by the last factor,
+    // with chunked reductions) and refactorisation: the
+    // positions after 80 steps of a 21 × 21 locking square at tolerance 1e-2
+    // are bitwise equal with one and with three threads.
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let mut sim = mls_isometry::benchmark::locking_square(20, 2, 1e-2).unwrap();
+            let (mut iterations, mut factorisations) = (0, 0);
+            for _ in 0..80 {
+                let stats = sim.step().unwrap().projection;
+                iterations += stats.iterations;
+                factorisations += stats.factorisations;
+            }
+            (sim.positions().to_vec(), (iterations, factorisations))
+        })
+    };
+    let (one, (iterations, _)) = run(1);
+    let (three, _) = run(3);
+    assert!(iterations > 0, "nothing was projected");
+    assert_eq!(one, three);
+}
+
+#[test]
+fn interior_bending_vanishes_at_flat_states_where_all_rows_do_not() {
+    // An affine flat image of a jittered sheet (stretched, sheared, rotated,
+    // moved): the interior energy and its gradient vanish (1e-12 relative to
+    // the all-rows energy's gradient), the all-rows energy pulls the
+    // boundary; a bent state has interior energy.
+    let mesh = sheet(1.0, 8, 0.3, 7);
+    let areas = geom_common::laplacian::barycentric_areas(&mesh);
+    let k = bending_modulus(1e6, 1e-3, 0.3);
+    let all = QuadraticBending::new(k, &CotanLaplacian::new(&mesh), &areas).unwrap();
+    let interior = QuadraticBending::interior(k, &mesh, &areas).unwrap();
+    let a = nalgebra::Matrix3::new(1.2, 0.3, 0.0, -0.1, 0.9, 0.0, 0.0, 0.0, 1.0);
+    let y: Vec<Vector3<f64>> = rigid(mesh.positions()).iter().map(|p| a * p).collect();
+    let norm = |g: &[Vector3<f64>]| g.iter().map(|v| v.norm()).fold(0.0, f64::max);
+    let reference = norm(&all.gradient(&y));
+    assert!(reference > 0.0 && all.energy(&y) > 0.0);
+    assert!(norm(&interior.gradient(&y)) < 1e-12 * reference);
+    assert!(interior.energy(&y).abs() < 1e-12 * all.energy(&y));
+    // It still bends: a cylinder wrap has interior energy.
+    assert!(interior.energy(&onto_cylinder(mesh.positions(), 0.5)) > 0.0);
 }
