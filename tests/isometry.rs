@@ -1,6 +1,6 @@
 //! `dreb run` on a small isometric locking square (thesis Fig. 3.1).
 
-use dreb_tests::{dreb, repo_root, run_report};
+use dreb_tests::{dreb, repo_root, run_report, test_scene};
 
 fn run(out: &std::path::Path, sets: &[&str]) -> serde_json::Value {
     let scene = repo_root().join("tests/scenes/isometry_square.toml");
@@ -76,4 +76,225 @@ fn sheet_dropped_on_a_ball_stays_outside() {
         .map(|v| v.parse().unwrap())
         .collect();
     assert!(centre[2] > -0.025 && centre[2] < 0.0, "{centre:?}");
+}
+
+/// `dreb run` of a scene in `scenes/` with overrides; the report.
+fn run_scene(name: &str, out: &std::path::Path, sets: &[&str]) -> serde_json::Value {
+    let scene = repo_root().join("scenes").join(format!("{name}.toml"));
+    let report = run_report(&scene, out, &["--record", "none"], sets);
+    assert_eq!(report["status"], "completed", "{report}");
+    report
+}
+
+fn number(v: &serde_json::Value, key: &str) -> f64 {
+    v[key]
+        .as_f64()
+        .unwrap_or_else(|| panic!("`{key}` is not a number in {v}"))
+}
+
+/// Vertex positions of an OBJ file.
+fn obj_vertices(path: &std::path::Path) -> Vec<[f64; 3]> {
+    std::fs::read_to_string(path)
+        .unwrap()
+        .lines()
+        .filter_map(|l| l.strip_prefix("v "))
+        .map(|l| {
+            let c: Vec<f64> = l.split_whitespace().map(|v| v.parse().unwrap()).collect();
+            [c[0], c[1], c[2]]
+        })
+        .collect()
+}
+
+#[test]
+fn locking_square_pins_its_two_corners_at_any_resolution() {
+    for n in ["6", "9"] {
+        let dir = tempfile::tempdir().unwrap();
+        let nx = format!("mesh.nx={n}");
+        let ny = format!("mesh.ny={n}");
+        let report = run_scene(
+            "locking_square",
+            dir.path(),
+            &[&nx, &ny, "time.duration=0.05"],
+        );
+        let analysis = &report["result"]["analysis"];
+        assert_eq!(analysis["pinned_samples"], 2, "{analysis}");
+        // The pinned corners stay; the free edge falls (0.05 s of free fall
+        // is 1.2 cm).
+        let x = obj_vertices(&dir.path().join("final.obj"));
+        let nx: usize = n.parse().unwrap();
+        assert_eq!(x[0], [0.0, 0.0, 0.0]);
+        assert_eq!(x[nx], [1.0, 0.0, 0.0]);
+        assert!(
+            number(analysis, "last_row_midpoint_sag") > 5e-3,
+            "{analysis}"
+        );
+        assert!(number(analysis, "max_step_violation") <= 1e-2, "{analysis}");
+    }
+}
+
+#[test]
+fn drape_stays_outside_the_ball_and_falls() {
+    let dir = tempfile::tempdir().unwrap();
+    let report = run_scene(
+        "drape_coarse_fine",
+        dir.path(),
+        &["mesh.nx=8", "mesh.ny=8", "time.duration=0.12"],
+    );
+    let analysis = &report["result"]["analysis"];
+    // The contact constraints hold penetration to the tolerance (0.01) times
+    // the mean edge length.
+    let spacing = number(analysis, "mean_edge_length");
+    assert!(
+        number(analysis, "max_penetration") <= 1e-2 * spacing,
+        "{analysis}"
+    );
+    // The ball's top is 2 cm below the sheet; in 0.12 s of free fall the
+    // sheet would fall 7 cm: the centre stops on the ball, the rim falls on.
+    assert!(number(analysis, "mean_height_change") < -0.02, "{analysis}");
+    let x = obj_vertices(&dir.path().join("final.obj"));
+    let centre = x[4 * 9 + 4];
+    assert!(centre[2] > -0.03 && centre[2] < -0.01, "{centre:?}");
+}
+
+#[test]
+fn cylinder_crush_closes_the_plates_within_tolerance() {
+    let dir = tempfile::tempdir().unwrap();
+    let report = run_scene(
+        "cylinder_crush",
+        dir.path(),
+        &["mesh.around=16", "mesh.along=8", "time.duration=0.02"],
+    );
+    let analysis = &report["result"]["analysis"];
+    let offsets = analysis["obstacle_offsets"].as_array().unwrap();
+    let gap = 1.0 + offsets[1][2].as_f64().unwrap() - offsets[0][2].as_f64().unwrap();
+    // Two plates closing at 0.25 m/s each for 0.02 s.
+    assert!((gap - 0.99).abs() < 1e-9, "{gap}");
+    assert!(number(analysis, "max_step_violation") <= 1e-3, "{analysis}");
+    let spacing = number(analysis, "mean_edge_length");
+    assert!(
+        number(analysis, "max_penetration") <= 1e-3 * spacing,
+        "{analysis}"
+    );
+    // Every sample lies between the plates.
+    let x = obj_vertices(&dir.path().join("final.obj"));
+    let tol = 1e-3 * spacing;
+    assert!(x.iter().all(|p| p[2] >= 0.005 - tol && p[2] <= 0.995 + tol));
+}
+
+#[test]
+fn tshirt_is_dragged_round_by_the_spinning_hanger() {
+    let dir = tempfile::tempdir().unwrap();
+    let report = run_scene(
+        "tshirt_spin",
+        dir.path(),
+        &["time.duration=0.05", "sheet.pin_motion.ramp=0.0"],
+    );
+    let analysis = &report["result"]["analysis"];
+    assert!(number(analysis, "pinned_samples") > 0.0, "{analysis}");
+    assert!(number(analysis, "max_step_violation") <= 1e-2, "{analysis}");
+    // The hanger turns by 2π · 0.05 rad about z; the shirt turns with it
+    // (mean azimuth change of all samples positive) and falls.
+    let rest = obj_vertices(&repo_root().join("scenes/meshes/arcsim_tshirt.obj"));
+    let x = obj_vertices(&dir.path().join("final.obj"));
+    let turn: f64 = rest
+        .iter()
+        .zip(&x)
+        .map(|(a, b)| {
+            let d = b[1].atan2(b[0]) - a[1].atan2(a[0]);
+            (d + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
+        })
+        .sum::<f64>()
+        / x.len() as f64;
+    assert!(turn > 0.01, "{turn}");
+}
+
+#[test]
+fn dress_hangs_from_its_straps() {
+    let dir = tempfile::tempdir().unwrap();
+    let report = run_scene("dress_drape", dir.path(), &["time.duration=0.05"]);
+    let analysis = &report["result"]["analysis"];
+    assert!(number(analysis, "pinned_samples") > 0.0, "{analysis}");
+    assert!(number(analysis, "max_step_violation") <= 1e-2, "{analysis}");
+    assert!(number(analysis, "mean_height_change") < 0.0, "{analysis}");
+}
+
+#[test]
+fn compressed_substrate_wrinkles_the_skin() {
+    for mode in ["uniaxial", "biaxial", "pinch"] {
+        let dir = tempfile::tempdir().unwrap();
+        let mode = format!("substrate.mode=\"{mode}\"");
+        let report = run_scene(
+            "skin_wrinkles",
+            dir.path(),
+            &[
+                &mode,
+                "mesh.nx=12",
+                "mesh.ny=12",
+                "time.duration=0.05",
+                "substrate.ramp=0.05",
+                "substrate.spacing=0.05",
+            ],
+        );
+        let analysis = &report["result"]["analysis"];
+        // Out-of-plane wrinkles: the height variance grows far above that
+        // of the perturbation.
+        let before = number(analysis, "initial_height_variance");
+        let after = number(analysis, "height_variance");
+        assert!(after > 100.0 * before, "{mode}: {analysis}");
+        assert!(
+            number(analysis, "max_coupling_violation") <= 1e-2,
+            "{analysis}"
+        );
+        assert!(number(analysis, "max_step_violation") <= 1e-2, "{analysis}");
+    }
+}
+
+/// `dreb run` that must fail; its standard error.
+fn run_error(scene: &std::path::Path, sets: &[&str]) -> String {
+    let dir = tempfile::tempdir().unwrap();
+    let mut args = vec![
+        "run",
+        scene.to_str().unwrap(),
+        "--out",
+        dir.path().to_str().unwrap(),
+        "--force",
+        "--record",
+        "none",
+    ];
+    for s in sets {
+        args.extend(["--set", s]);
+    }
+    let out = dreb(&args);
+    out.expect_code(1);
+    out.stderr
+}
+
+#[test]
+fn garment_without_pattern_names_the_file() {
+    let err = run_error(&test_scene("isometry_no_pattern.toml"), &[]);
+    assert!(err.contains("arcsim_square.obj"), "{err}");
+    assert!(err.contains("no texture coordinates"), "{err}");
+}
+
+#[test]
+fn too_few_neighbours_names_the_sample() {
+    let err = run_error(
+        &test_scene("isometry_square.toml"),
+        &["sheet.neighbourhood={ type = \"radius\", radius = 0.01 }"],
+    );
+    assert!(err.contains("sample 0 has 0 neighbours"), "{err}");
+}
+
+#[test]
+fn bad_scene_keys_are_named() {
+    let square = test_scene("isometry_square.toml");
+    let err = run_error(
+        &square,
+        &["sheet.pin_regions=[{ shape = \"sphere\", centre = [2.0, 2.0, 0.0], radius = 0.1 }]"],
+    );
+    assert!(err.contains("sheet.pin_regions[0]"), "{err}");
+    let err = run_error(&square, &["sheet.obstacle_velocities=[[0.0, 0.0, 1.0]]"]);
+    assert!(err.contains("sheet.obstacle_velocities"), "{err}");
+    let err = run_error(&square, &["sheet.rest=\"unrolled\""]);
+    assert!(err.contains("sheet.rest"), "{err}");
 }

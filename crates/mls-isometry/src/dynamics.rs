@@ -1,10 +1,11 @@
 //! Time stepping (thesis §3.4): implicit Euler for bending and gravity, then
 //! Fast Projections onto the isometry, coupling and contact constraints.
 
+use std::sync::Arc;
 use std::time::Instant;
 
 use geom_common::linear_solver::SparseCholesky;
-use nalgebra::Vector3;
+use nalgebra::{Matrix3, Unit, UnitQuaternion, Vector3};
 
 use crate::bending::QuadraticBending;
 use geom_common::sdf::SignedDistance;
@@ -47,6 +48,143 @@ pub struct StepStats {
     pub seconds: f64,
 }
 
+/// A prescribed motion of the pinned samples (a hanger, a clamp): their
+/// positions at time `t` are the motion applied to where they were when it
+/// was set. The motion starts smoothly: its speed grows linearly over `ramp`
+/// seconds, so that the travelled "effective time" is `s(t) = t²/(2 ramp)`
+/// during the ramp and `t − ramp/2` after it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum PinMotion {
+    /// Translation at `velocity` (m/s).
+    Translation {
+        /// Velocity after the ramp.
+        velocity: Vector3<f64>,
+        /// Ramp duration in seconds (0: full speed at once).
+        ramp: f64,
+    },
+    /// Rotation about the line through `centre` along `axis`.
+    Rotation {
+        /// A point on the axis.
+        centre: Vector3<f64>,
+        /// Axis direction (normalised when set).
+        axis: Vector3<f64>,
+        /// Angular velocity after the ramp (rad/s, right-handed about `axis`).
+        angular_velocity: f64,
+        /// Ramp duration in seconds (0: full speed at once).
+        ramp: f64,
+    },
+}
+
+impl PinMotion {
+    fn ramp(&self) -> f64 {
+        match *self {
+            PinMotion::Translation { ramp, .. } | PinMotion::Rotation { ramp, .. } => ramp,
+        }
+    }
+
+    /// The effective time `s(t)` travelled at full speed.
+    fn effective_time(&self, t: f64) -> f64 {
+        let ramp = self.ramp();
+        if t <= 0.0 {
+            0.0
+        } else if t < ramp {
+            t * t / (2.0 * ramp)
+        } else {
+            t - ramp / 2.0
+        }
+    }
+
+    /// Where a point at `p` when the motion started is after time `t`.
+    pub fn apply(&self, p: &Vector3<f64>, t: f64) -> Vector3<f64> {
+        let s = self.effective_time(t);
+        match *self {
+            PinMotion::Translation { velocity, .. } => p + velocity * s,
+            PinMotion::Rotation {
+                centre,
+                axis,
+                angular_velocity,
+                ..
+            } => {
+                let rotation = UnitQuaternion::from_axis_angle(
+                    &Unit::new_normalize(axis),
+                    angular_velocity * s,
+                );
+                centre + rotation * (p - centre)
+            }
+        }
+    }
+
+    fn check(&self) -> Result<()> {
+        let ramp = self.ramp();
+        if !(ramp.is_finite() && ramp >= 0.0) {
+            return Err(IsometryError::InvalidParameter {
+                name: "pin motion ramp",
+                value: ramp,
+                reason: "must be finite and non-negative",
+            });
+        }
+        let finite = |v: &Vector3<f64>| v.iter().all(|c| c.is_finite());
+        match self {
+            PinMotion::Translation { velocity, .. } if !finite(velocity) => {
+                Err(IsometryError::InvalidParameter {
+                    name: "pin velocity",
+                    value: velocity.norm(),
+                    reason: "must be finite",
+                })
+            }
+            PinMotion::Rotation {
+                centre,
+                axis,
+                angular_velocity,
+                ..
+            } => {
+                if !(finite(centre) && angular_velocity.is_finite()) {
+                    return Err(IsometryError::InvalidParameter {
+                        name: "pin rotation",
+                        value: *angular_velocity,
+                        reason: "centre and angular velocity must be finite",
+                    });
+                }
+                crate::error::positive("pin rotation axis length", axis.norm())
+            }
+            PinMotion::Translation { .. } => Ok(()),
+        }
+    }
+}
+
+/// Pinned samples following a [`PinMotion`] from their positions at `start`.
+#[derive(Debug, Clone)]
+struct KinematicPins {
+    motion: PinMotion,
+    start: f64,
+    /// (sample, position at `start`).
+    reference: Vec<(usize, Vector3<f64>)>,
+}
+
+/// An obstacle translating at a constant velocity: `φ(p − v t)`.
+struct Translated {
+    shape: Arc<dyn SignedDistance>,
+    offset: Vector3<f64>,
+}
+
+impl SignedDistance for Translated {
+    fn distance(&self, p: &Vector3<f64>) -> f64 {
+        self.shape.distance(&(p - self.offset))
+    }
+
+    fn gradient(&self, p: &Vector3<f64>) -> Vector3<f64> {
+        self.shape.gradient(&(p - self.offset))
+    }
+
+    fn hessian(&self, p: &Vector3<f64>) -> Matrix3<f64> {
+        self.shape.hessian(&(p - self.offset))
+    }
+
+    fn evaluate(&self, p: &Vector3<f64>) -> (f64, Vector3<f64>, Matrix3<f64>) {
+        self.shape.evaluate(&(p - self.offset))
+    }
+}
+
 /// An isometric sheet: positions and velocities of the samples, the
 /// isometry constraints, bending, pins and couplings.
 pub struct Simulation {
@@ -56,7 +194,13 @@ pub struct Simulation {
     free: Vec<bool>,
     constraints: Box<dyn ConstraintSet>,
     coupling: Option<CouplingConstraints>,
+    /// The obstacles at the current time (the shapes moved by their offsets).
     obstacles: Vec<Box<dyn SignedDistance>>,
+    /// The obstacles as given, their velocities, and their offsets `v t`.
+    obstacle_shapes: Vec<Arc<dyn SignedDistance>>,
+    obstacle_velocities: Vec<Vector3<f64>>,
+    obstacle_offsets: Vec<Vector3<f64>>,
+    pin_motion: Option<KinematicPins>,
     /// Length scale of the contact constraints (mean rest neighbour spacing
     /// is a good choice).
     contact_scale: f64,
@@ -155,6 +299,10 @@ impl Simulation {
             constraints,
             coupling: None,
             obstacles: Vec::new(),
+            obstacle_shapes: Vec::new(),
+            obstacle_velocities: Vec::new(),
+            obstacle_offsets: Vec::new(),
+            pin_motion: None,
             contact_scale: 1.0,
             bending,
             reduced,
@@ -186,8 +334,81 @@ impl Simulation {
         length_scale: f64,
     ) -> Result<()> {
         crate::error::positive("contact length scale", length_scale)?;
-        self.obstacles = obstacles;
+        self.obstacle_shapes = obstacles.into_iter().map(Arc::from).collect();
+        self.obstacle_velocities = vec![Vector3::zeros(); self.obstacle_shapes.len()];
+        self.obstacle_offsets = vec![Vector3::zeros(); self.obstacle_shapes.len()];
         self.contact_scale = length_scale;
+        self.move_obstacles();
+        Ok(())
+    }
+
+    /// Velocities of the obstacles (one per obstacle of
+    /// [`Simulation::set_obstacles`]): from now on obstacle `o` translates by
+    /// `velocities[o] Δt` each step (a moving plate).
+    ///
+    /// # Errors
+    /// [`IsometryError::Length`] for the wrong number,
+    /// [`IsometryError::InvalidParameter`] for a non-finite velocity.
+    pub fn set_obstacle_velocities(&mut self, velocities: Vec<Vector3<f64>>) -> Result<()> {
+        if velocities.len() != self.obstacle_shapes.len() {
+            return Err(IsometryError::Length {
+                name: "obstacle velocities",
+                len: velocities.len(),
+                expected: self.obstacle_shapes.len(),
+            });
+        }
+        if let Some(v) = velocities.iter().find(|v| !v.iter().all(|c| c.is_finite())) {
+            return Err(IsometryError::InvalidParameter {
+                name: "obstacle velocity",
+                value: v.norm(),
+                reason: "must be finite",
+            });
+        }
+        self.obstacle_velocities = velocities;
+        Ok(())
+    }
+
+    /// How far each obstacle has moved since it was set.
+    pub fn obstacle_offsets(&self) -> &[Vector3<f64>] {
+        &self.obstacle_offsets
+    }
+
+    fn move_obstacles(&mut self) {
+        self.obstacles = self
+            .obstacle_shapes
+            .iter()
+            .zip(&self.obstacle_offsets)
+            .map(|(shape, &offset)| -> Box<dyn SignedDistance> {
+                Box::new(Translated {
+                    shape: Arc::clone(shape),
+                    offset,
+                })
+            })
+            .collect();
+    }
+
+    /// Moves the pinned samples along `motion` from where they are now
+    /// (`None`: they stay where they are).
+    ///
+    /// # Errors
+    /// [`IsometryError::InvalidParameter`] for a negative ramp, a non-finite
+    /// velocity or a zero rotation axis.
+    pub fn set_pin_motion(&mut self, motion: Option<PinMotion>) -> Result<()> {
+        self.pin_motion = match motion {
+            None => None,
+            Some(motion) => {
+                motion.check()?;
+                let reference = (0..self.x.len())
+                    .filter(|&a| !self.free[a])
+                    .map(|a| (a, self.x[a]))
+                    .collect();
+                Some(KinematicPins {
+                    motion,
+                    start: self.time,
+                    reference,
+                })
+            }
+        };
         Ok(())
     }
 
@@ -253,6 +474,12 @@ impl Simulation {
         self.constraints.as_ref()
     }
 
+    /// Replaces the isometry constraints, e.g. by ones whose rest
+    /// coordinates move towards a sewing pattern over the first steps.
+    pub fn set_constraints(&mut self, constraints: Box<dyn ConstraintSet>) {
+        self.constraints = constraints;
+    }
+
     /// Steps done.
     pub fn step_index(&self) -> usize {
         self.step
@@ -275,6 +502,12 @@ impl Simulation {
         let dt = self.options.dt;
         let count = self.euler_matrix.n;
         let mut x0 = self.x.clone();
+        if let Some(pins) = &self.pin_motion {
+            let t = self.time + dt - pins.start;
+            for &(a, p) in &pins.reference {
+                x0[a] = pins.motion.apply(&p, t);
+            }
+        }
         let mut rhs = vec![0.0; 3 * count];
         for a in 0..self.x.len() {
             if let Some(r) = self.reduced[a] {
@@ -287,7 +520,7 @@ impl Simulation {
         }
         for &(r, p, value) in &self.pinned_coupling {
             for k in 0..3 {
-                rhs[k * count + r] -= value * self.x[p][k];
+                rhs[k * count + r] -= value * x0[p][k];
             }
         }
         if count > 0 {
@@ -311,9 +544,23 @@ impl Simulation {
     /// [`IsometryError::ProjectionDiverged`] when the projection fails.
     pub fn step(&mut self) -> Result<StepStats> {
         let start = Instant::now();
+        let dt = self.options.dt;
+        if self
+            .obstacle_velocities
+            .iter()
+            .any(|v| *v != Vector3::zeros())
+        {
+            for (offset, v) in self
+                .obstacle_offsets
+                .iter_mut()
+                .zip(&self.obstacle_velocities)
+            {
+                *offset += v * dt;
+            }
+            self.move_obstacles();
+        }
         let mut x = self.unconstrained_step();
         let projection = self.project(&mut x)?;
-        let dt = self.options.dt;
         for ((v, new), old) in self.v.iter_mut().zip(&x).zip(&self.x) {
             *v = (new - old) / dt;
         }

@@ -43,7 +43,7 @@ mod sparse;
 
 pub use bending::{QuadraticBending, bending_modulus};
 pub use constraints::{ConstraintSet, CouplingConstraints, EdgeConstraints, IsometryConstraints};
-pub use dynamics::{Simulation, StepOptions, StepStats};
+pub use dynamics::{PinMotion, Simulation, StepOptions, StepStats};
 pub use error::{IsometryError, Result};
 pub use projection::{ProjectionOptions, ProjectionStats, Projector};
 pub use samples::{NeighbourhoodRule, Samples};

@@ -5,8 +5,9 @@ use geom_common::TriMesh;
 use geom_common::laplacian::barycentric_areas;
 use geom_common::neighborhood::Neighborhoods;
 use geom_common::tangent_plane::{RestCoordinates, plane_fit};
-use nalgebra::{Vector2, Vector3};
+use nalgebra::{Matrix2, Vector2, Vector3};
 
+use crate::constraints::IsometryConstraints;
 use crate::error::{IsometryError, Result};
 
 /// How the neighbourhoods 𝒩ᵢ are chosen (thesis §3.2: "a threshold
@@ -195,6 +196,51 @@ impl Samples {
     pub fn mesh(&self) -> Option<&TriMesh> {
         self.mesh.as_ref()
     }
+}
+
+/// Rest coordinates in which `positions` is exactly isometric: each
+/// neighbourhood's `Xⱼⁱ` mapped by `Cᵢ^{1/2}`, `Cᵢ = FᵢᵀFᵢ` with `Fᵢ` the MLS
+/// gradient of `positions` in `rest`, turns that gradient into
+/// `Fᵢ Cᵢ^{-1/2}`, whose `FᵀF = I` (eq. 3.2 holds exactly). A plane fit of
+/// a curved rest state (a tube, a sewn garment) leaves an `O(κ²h²)` strain
+/// there, which this removes; on a flat sheet it changes nothing.
+///
+/// # Errors
+/// The errors of [`IsometryConstraints::new`], [`IsometryError::Length`]
+/// for `positions` of the wrong length, and
+/// [`IsometryError::SingularMoment`] for a sample whose `Fᵢ` has rank < 2.
+pub fn calibrated(
+    rest: &RestCoordinates<2>,
+    masses: &[f64],
+    positions: &[Vector3<f64>],
+) -> Result<RestCoordinates<2>> {
+    if positions.len() != rest.len() {
+        return Err(IsometryError::Length {
+            name: "positions",
+            len: positions.len(),
+            expected: rest.len(),
+        });
+    }
+    let mls = IsometryConstraints::new(rest, masses)?;
+    let mut coordinates = Vec::with_capacity(rest.all_coordinates().len());
+    for i in 0..rest.len() {
+        let f = mls.deformation_gradient(i, positions);
+        let eigen = (f.transpose() * f).symmetric_eigen();
+        if !(eigen.eigenvalues.min() > 0.0) {
+            return Err(IsometryError::SingularMoment {
+                sample: i,
+                condition: f64::INFINITY,
+            });
+        }
+        let root = eigen.eigenvectors
+            * Matrix2::from_diagonal(&eigen.eigenvalues.map(f64::sqrt))
+            * eigen.eigenvectors.transpose();
+        coordinates.extend(rest.coordinates(i).iter().map(|x| root * x));
+    }
+    Ok(RestCoordinates::from_parts(
+        rest.neighbourhoods(),
+        coordinates,
+    ))
 }
 
 fn neighbourhoods(

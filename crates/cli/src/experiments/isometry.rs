@@ -3,6 +3,11 @@
 //! bending and the pins, steps in time with Fast Projections, and writes
 //! `final.obj`.
 //!
+//! Pins come from `sheet.pins` and `sheet.pin_regions` and may follow
+//! `sheet.pin_motion`; obstacles may move at `sheet.obstacle_velocities`; a
+//! `[substrate]` adds coupling constraints whose targets follow its
+//! compression.
+//!
 //! It records step 0 (the rest mesh and pins) and then every step's scalars
 //! (projection iterations, violation, fallback, bending energy) with the mesh
 //! every `--every` steps and at the last step. Ctrl-c ends the run after the
@@ -13,13 +18,16 @@ use std::path::Path;
 use anyhow::{Context, Result};
 use geom_common::laplacian::CotanLaplacian;
 use geom_common::sdf::{Obstacle, SignedDistance};
+use geom_common::tangent_plane::{RestCoordinates, plane_fit};
 use geom_common::{TriMesh, io};
 use mls_isometry::constraints::{ConstraintSet, max_violation};
+use mls_isometry::samples::calibrated;
 use mls_isometry::{
-    EdgeConstraints, IsometryConstraints, NeighbourhoodRule, ProjectionOptions, QuadraticBending,
-    Samples, Simulation, StepOptions, bending_modulus,
+    CouplingConstraints, EdgeConstraints, IsometryConstraints, NeighbourhoodRule, PinMotion,
+    ProjectionOptions, QuadraticBending, Samples, Simulation, StepOptions, bending_modulus,
 };
-use nalgebra::Vector3;
+use nalgebra::{Vector2, Vector3};
+use rand::{Rng, SeedableRng};
 use serde_json::json;
 
 use super::shell::Solved;
@@ -27,7 +35,9 @@ use crate::progress::Progress;
 use crate::recording::{Interrupt, MESH_PATH, Recording};
 use crate::scene::IsometryScene;
 use crate::scene::MeshSource;
-use crate::scene::isometry::{ConstraintKind, Neighbourhood, RestCoordinatesFrom};
+use crate::scene::isometry::{
+    ConstraintKind, Neighbourhood, PinMotionSpec, RestCoordinatesFrom, Substrate,
+};
 
 /// Logging path of the pinned samples.
 const PINS_PATH: &str = "world/sheet/pinned";
@@ -47,12 +57,31 @@ pub fn run(
         Neighbourhood::Radius { radius } => NeighbourhoodRule::Radius(radius),
     };
     let areal_density = m.density * m.thickness;
-    let samples = match scene.sheet.rest {
-        RestCoordinatesFrom::PlaneFit => Samples::from_mesh(&mesh, rule, areal_density)?,
-        RestCoordinatesFrom::Pattern => Samples::from_garment(&mesh, rule, areal_density)?,
+    let samples = match (scene.sheet.rest, &scene.mesh) {
+        (RestCoordinatesFrom::PlaneFit, _) => Samples::from_mesh(&mesh, rule, areal_density)?,
+        (RestCoordinatesFrom::Pattern, source) => Samples::from_garment(&mesh, rule, areal_density)
+            .with_context(|| match source {
+                MeshSource::File { path } => format!("garment mesh {}", path.display()),
+                _ => "the generated mesh".to_string(),
+            })?,
     };
-    let mls = IsometryConstraints::new(samples.rest_coordinates(), samples.masses())?;
+    // The plane fit, calibrated so that the initial mesh satisfies the
+    // constraints exactly (a curved rest state has O(κ²h²) strain otherwise).
+    let fitted = calibrated(
+        &plane_fit(samples.rest_positions(), samples.neighbourhoods()).coordinates,
+        samples.masses(),
+        samples.rest_positions(),
+    )?;
+    let target = match scene.sheet.rest {
+        RestCoordinatesFrom::PlaneFit => &fitted,
+        RestCoordinatesFrom::Pattern => samples.rest_coordinates(),
+    };
+    let mls = IsometryConstraints::new(target, samples.masses())?;
+    let ramp = scene.sheet.rest_ramp;
     let constraints: Box<dyn ConstraintSet> = match (scene.sheet.constraints, &scene.mesh) {
+        (ConstraintKind::Mls, _) if ramp > 0.0 => {
+            Box::new(IsometryConstraints::new(&fitted, samples.masses())?)
+        }
         (ConstraintKind::Mls, _) => Box::new(mls.clone()),
         (ConstraintKind::Edges, _) => Box::new(EdgeConstraints::from_mesh(&mesh)?),
         (ConstraintKind::WarpWeft, MeshSource::Grid { nx, ny, .. }) => {
@@ -74,7 +103,8 @@ pub fn run(
             ..ProjectionOptions::default()
         },
     };
-    let pins = &scene.sheet.pins;
+    let pins = pinned_samples(scene, samples.rest_positions())?;
+    let pins = &pins;
     let mut sim = Simulation::new(
         samples.rest_positions().to_vec(),
         samples.masses().to_vec(),
@@ -84,23 +114,53 @@ pub fn run(
         options,
     )?;
 
-    if !scene.sheet.obstacles.is_empty() {
-        let mut obstacles: Vec<Box<dyn SignedDistance>> = Vec::new();
-        for (i, spec) in scene.sheet.obstacles.iter().enumerate() {
-            let o = Obstacle::try_from(spec.clone())
-                .with_context(|| format!("sheet.obstacles[{i}]"))?;
-            obstacles.push(Box::new(o));
-        }
-        // Penetration is measured relative to the mean rest edge length.
+    // Penetration, coupling offsets and perturbations are measured relative
+    // to the mean rest edge length.
+    let spacing = {
         let p = mesh.positions();
         let edges = mesh.topology().edges();
-        let spacing = edges
+        edges
             .iter()
             .map(|&[a, b]| (p[a] - p[b]).norm())
             .sum::<f64>()
-            / edges.len() as f64;
-        sim.set_obstacles(obstacles, spacing)?;
+            / edges.len() as f64
+    };
+    let obstacles = obstacles(&scene.sheet.obstacles, "sheet.obstacles")?;
+    if !obstacles.is_empty() {
+        let boxed = obstacles
+            .iter()
+            .map(|o| -> Box<dyn SignedDistance> { Box::new(o.clone()) })
+            .collect();
+        sim.set_obstacles(boxed, spacing)?;
+        if !scene.sheet.obstacle_velocities.is_empty() {
+            let v = scene.sheet.obstacle_velocities.iter();
+            sim.set_obstacle_velocities(v.map(|&v| Vector3::from(v)).collect())?;
+        }
     }
+    if let Some(p) = &scene.sheet.perturbation {
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(p.seed);
+        let scale = p.amplitude * spacing;
+        let x = sim
+            .positions()
+            .iter()
+            .zip(sim.free())
+            .map(|(x, &free)| {
+                let d = Vector3::from_fn(|_, _| rng.random_range(-1.0..=1.0));
+                if free { x + d * scale } else { *x }
+            })
+            .collect();
+        sim.set_positions(x)?;
+    }
+    sim.set_pin_motion(scene.sheet.pin_motion.map(pin_motion))?;
+    let substrate = match &scene.substrate {
+        Some(s) => {
+            let (coupling, rest_targets, centre) = substrate_coupling(s, &samples, spacing)?;
+            sim.set_coupling(Some(coupling));
+            Some((s, rest_targets, centre))
+        }
+        None => None,
+    };
+    let rest_heights: Vec<f64> = sim.positions().iter().map(|p| p.z).collect();
 
     let flat =
         |x: &[Vector3<f64>]| -> Vec<f64> { x.iter().flat_map(|p| [p.x, p.y, p.z]).collect() };
@@ -115,7 +175,29 @@ pub fn run(
     let (mut iterations, mut max_iterations, mut fallbacks, mut done) = (0, 0, 0, 0);
     let mut interrupted = false;
     let progress = Progress::new(steps as u64);
+    let mut max_step_violation: f64 = 0.0;
     for step in 0..steps {
+        if let (Some((s, rest_targets, centre)), Some(coupling)) = (&substrate, sim.coupling_mut())
+        {
+            let t = (step + 1) as f64 * scene.time.dt;
+            for (c, p) in rest_targets.iter().enumerate() {
+                coupling.set_target(c, Vector3::from(s.displaced(*p, *centre, t)));
+            }
+        }
+        let t = (step + 1) as f64 * scene.time.dt;
+        if ramp > 0.0 && t - scene.time.dt < ramp {
+            let blend = (t / ramp).min(1.0);
+            let coordinates = fitted
+                .all_coordinates()
+                .iter()
+                .zip(target.all_coordinates())
+                .map(|(a, b)| a + (b - a) * blend)
+                .collect();
+            let rest = RestCoordinates::from_parts(samples.neighbourhoods(), coordinates);
+            let blended = IsometryConstraints::new(&rest, samples.masses())
+                .with_context(|| format!("rest coordinates at t = {t:.6e} s"))?;
+            sim.set_constraints(Box::new(blended));
+        }
         let stats = sim
             .step()
             .with_context(|| format!("time step {step} (t = {:.6e} s)", sim.time()))?;
@@ -123,6 +205,7 @@ pub fn run(
         iterations += pr.iterations;
         max_iterations = max_iterations.max(pr.iterations);
         fallbacks += usize::from(pr.fallback);
+        max_step_violation = max_step_violation.max(pr.violation);
         done = step + 1;
         interrupted = interrupt.is_set();
         let recorder = recording.recorder();
@@ -159,10 +242,27 @@ pub fn run(
         .zip(rest)
         .map(|(a, b)| b.z - a.z)
         .fold(f64::NEG_INFINITY, f64::max);
+    let heights: Vec<f64> = x.iter().map(|p| p.z).collect();
+    let penetration = obstacles
+        .iter()
+        .zip(sim.obstacle_offsets())
+        .flat_map(|(o, offset)| {
+            let o = o.translated(*offset);
+            x.iter().map(move |p| -o.distance(p))
+        })
+        .fold(0.0, f64::max);
     let mut analysis = json!({
         "samples": samples.len(),
+        "pinned_samples": pins.len(),
         "max_principal_strain": max_violation(&mls, &x).0,
+        "max_step_violation": max_step_violation,
         "max_drop": max_drop,
+        "mean_height_change": mean(&heights) - mean(&rest_heights),
+        "initial_height_variance": variance(&rest_heights),
+        "height_variance": variance(&heights),
+        "max_penetration": penetration,
+        "mean_edge_length": spacing,
+        "obstacle_offsets": sim.obstacle_offsets().iter().map(|o| [o.x, o.y, o.z]).collect::<Vec<_>>(),
         "bending_modulus": k,
     });
     if let MeshSource::Grid { nx, ny, .. } = &scene.mesh {
@@ -174,6 +274,14 @@ pub fn run(
         };
         analysis["first_row_midpoint_sag"] = json!(mid(0));
         analysis["last_row_midpoint_sag"] = json!(mid(*ny));
+    }
+    if let Some(coupling) = sim.coupling_mut() {
+        let c: &CouplingConstraints = coupling;
+        let worst = (0..c.num_groups())
+            .map(|g| c.violation(g, &x))
+            .fold(0.0, f64::max);
+        analysis["couplings"] = json!(c.num_groups());
+        analysis["max_coupling_violation"] = json!(worst);
     }
     Ok(Solved {
         result: json!({
@@ -192,4 +300,128 @@ pub fn run(
         }),
         interrupted,
     })
+}
+
+/// `sheet.pins` with the samples whose rest position lies inside a
+/// `sheet.pin_regions` shape, sorted and without repeats.
+fn pinned_samples(scene: &IsometryScene, rest: &[Vector3<f64>]) -> Result<Vec<usize>> {
+    let regions = obstacles(&scene.sheet.pin_regions, "sheet.pin_regions")?;
+    let mut pins = scene.sheet.pins.clone();
+    for (r, region) in regions.iter().enumerate() {
+        let before = pins.len();
+        pins.extend((0..rest.len()).filter(|&a| region.distance(&rest[a]) <= 0.0));
+        if pins.len() == before {
+            anyhow::bail!("key `sheet.pin_regions[{r}]` contains no sample");
+        }
+    }
+    pins.sort_unstable();
+    pins.dedup();
+    Ok(pins)
+}
+
+/// The obstacles of `specs`; errors name `key[i]`.
+fn obstacles(specs: &[geom_common::sdf::ObstacleSpec], key: &str) -> Result<Vec<Obstacle>> {
+    specs
+        .iter()
+        .enumerate()
+        .map(|(i, spec)| Obstacle::try_from(spec.clone()).with_context(|| format!("{key}[{i}]")))
+        .collect()
+}
+
+fn pin_motion(spec: PinMotionSpec) -> PinMotion {
+    match spec {
+        PinMotionSpec::Translation { velocity, ramp } => PinMotion::Translation {
+            velocity: velocity.into(),
+            ramp,
+        },
+        PinMotionSpec::Rotation {
+            centre,
+            axis,
+            angular_velocity,
+            ramp,
+        } => PinMotion::Rotation {
+            centre: centre.into(),
+            axis: axis.into(),
+            angular_velocity,
+            ramp,
+        },
+    }
+}
+
+/// Couplings at the samples nearest to a lattice of spacing
+/// `substrate.spacing` over the sheet's rest bounding box: each holds the
+/// mass-weighted average of the sample and its mesh neighbours. Returns the
+/// couplings, their rest targets and the compression centre.
+fn substrate_coupling(
+    substrate: &Substrate,
+    samples: &Samples,
+    length_scale: f64,
+) -> Result<(CouplingConstraints, Vec<[f64; 3]>, [f64; 2])> {
+    let rest = samples.rest_positions();
+    let mesh = samples.mesh().context("a substrate needs a sheet mesh")?;
+    let (lo, hi) = rest.iter().fold(
+        (
+            Vector3::repeat(f64::INFINITY),
+            Vector3::repeat(f64::NEG_INFINITY),
+        ),
+        |(lo, hi), p| (lo.inf(p), hi.sup(p)),
+    );
+    let centroid = rest.iter().sum::<Vector3<f64>>() / rest.len() as f64;
+    let centre = substrate.centre.unwrap_or([centroid.x, centroid.y]);
+    let h = substrate.spacing;
+    let count = |a: f64, b: f64| ((b - a) / h).floor() as usize + 1;
+    let mut chosen = Vec::new();
+    for i in 0..count(lo.x, hi.x) {
+        for j in 0..count(lo.y, hi.y) {
+            let q = Vector2::new(lo.x + i as f64 * h, lo.y + j as f64 * h);
+            let nearest = (0..rest.len())
+                .min_by(|&a, &b| {
+                    let da = (rest[a].xy() - q).norm_squared();
+                    let db = (rest[b].xy() - q).norm_squared();
+                    da.total_cmp(&db)
+                })
+                .context("the sheet has no samples")?;
+            chosen.push(nearest);
+        }
+    }
+    chosen.sort_unstable();
+    chosen.dedup();
+    let topology = mesh.topology();
+    let masses = samples.masses();
+    let nodes: Vec<Vec<usize>> = chosen
+        .iter()
+        .map(|&a| {
+            std::iter::once(a)
+                .chain(topology.vertex_neighbours(a).iter().copied())
+                .collect()
+        })
+        .collect();
+    let weights: Vec<Vec<f64>> = nodes
+        .iter()
+        .map(|ns| ns.iter().map(|&n| masses[n]).collect())
+        .collect();
+    let targets: Vec<Vector3<f64>> = nodes
+        .iter()
+        .zip(&weights)
+        .map(|(ns, ws)| {
+            let sum: f64 = ws.iter().sum();
+            ns.iter()
+                .zip(ws)
+                .map(|(&n, &w)| rest[n] * w)
+                .sum::<Vector3<f64>>()
+                / sum
+        })
+        .collect();
+    let rest_targets = targets.iter().map(|t| [t.x, t.y, t.z]).collect();
+    let coupling = CouplingConstraints::new(rest.len(), nodes, weights, targets, length_scale)?;
+    Ok((coupling, rest_targets, centre))
+}
+
+fn mean(values: &[f64]) -> f64 {
+    values.iter().sum::<f64>() / values.len().max(1) as f64
+}
+
+fn variance(values: &[f64]) -> f64 {
+    let m = mean(values);
+    values.iter().map(|v| (v - m) * (v - m)).sum::<f64>() / values.len().max(1) as f64
 }

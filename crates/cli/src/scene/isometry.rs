@@ -25,6 +25,8 @@ pub struct IsometryScene {
     /// `[sheet]`: sampling, constraints, pins, gravity.
     #[serde(default)]
     pub sheet: Sheet,
+    /// `[substrate]`: a compressed substrate the sheet is coupled to (skin).
+    pub substrate: Option<Substrate>,
 }
 
 /// `[sheet]`: how the sheet is sampled and constrained.
@@ -35,10 +37,18 @@ pub struct Sheet {
     /// `{ type = "knn", k = 8 }` or `{ type = "radius", radius = 0.05 }`.
     #[serde(default)]
     pub neighbourhood: Neighbourhood,
-    /// Rest coordinates: "plane_fit" (default) or "pattern" (the mesh's
-    /// texture coordinates, a garment's sewing pattern).
+    /// Rest coordinates: "plane_fit" (default; calibrated so that the
+    /// initial mesh satisfies the constraints exactly, also when curved) or
+    /// "pattern" (the mesh's texture coordinates, a garment's sewing
+    /// pattern).
     #[serde(default)]
     pub rest: RestCoordinatesFrom,
+    /// Seconds over which the MLS rest coordinates blend linearly from the
+    /// calibrated plane fit of the initial mesh to `rest` (0: `rest` from the
+    /// start). A sewn garment whose initial mesh is stretched away from its
+    /// pattern is pulled onto it gradually.
+    #[serde(default)]
+    pub rest_ramp: f64,
     /// "mls" (thesis eq. 3.2, default), "edges" (every mesh edge) or
     /// "warp_weft" (grid edges without diagonals; needs a grid mesh).
     #[serde(default)]
@@ -46,6 +56,12 @@ pub struct Sheet {
     /// Samples held fixed.
     #[serde(default)]
     pub pins: Vec<usize>,
+    /// `[[sheet.pin_regions]]`: every sample whose rest position lies inside
+    /// one of these shapes (the obstacle shapes) is pinned too.
+    #[serde(default)]
+    pub pin_regions: Vec<ObstacleSpec>,
+    /// `[sheet.pin_motion]`: the pinned samples move (a hanger, a clamp).
+    pub pin_motion: Option<PinMotionSpec>,
     /// Gravitational acceleration in m/s².
     #[serde(default = "default_gravity")]
     pub gravity: [f64; 3],
@@ -53,6 +69,106 @@ pub struct Sheet {
     /// e.g. `{ shape = "sphere", centre = [0.5, 0.5, -0.3], radius = 0.25 }`.
     #[serde(default)]
     pub obstacles: Vec<ObstacleSpec>,
+    /// Velocity of each obstacle in m/s (empty: all at rest), e.g. two
+    /// plates moving together.
+    #[serde(default)]
+    pub obstacle_velocities: Vec<[f64; 3]>,
+    /// Seeded random displacement of the initial positions, to break
+    /// symmetry (the rest coordinates stay those of the unperturbed sheet).
+    pub perturbation: Option<Perturbation>,
+}
+
+/// `sheet.pin_motion`.
+#[derive(Debug, Clone, Copy, Deserialize, Serialize)]
+#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+pub enum PinMotionSpec {
+    /// Translation at `velocity`.
+    Translation {
+        /// Velocity in m/s.
+        velocity: [f64; 3],
+        /// Seconds over which the speed grows from 0.
+        #[serde(default)]
+        ramp: f64,
+    },
+    /// Rotation about an axis through `centre`.
+    Rotation {
+        /// A point on the axis.
+        centre: [f64; 3],
+        /// Axis direction.
+        axis: [f64; 3],
+        /// Angular velocity in rad/s.
+        angular_velocity: f64,
+        /// Seconds over which the speed grows from 0.
+        #[serde(default)]
+        ramp: f64,
+    },
+}
+
+/// `sheet.perturbation`.
+#[derive(Debug, Clone, Copy, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct Perturbation {
+    /// Largest displacement per coordinate, relative to the mean rest edge
+    /// length.
+    pub amplitude: f64,
+    /// Random seed.
+    #[serde(default)]
+    pub seed: u64,
+}
+
+/// `[substrate]`: the sheet is held by coupling constraints (thesis §3.5)
+/// at points of a lattice, each the mass-weighted average of a sample and
+/// its mesh neighbours, whose targets follow a substrate compressed in the
+/// rest plane z = const.
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct Substrate {
+    /// "uniaxial" (along x), "biaxial" (x and y) or "pinch" (along x,
+    /// localised around `centre`).
+    pub mode: SubstrateMode,
+    /// Final relative shortening, in (0, 1).
+    pub compression: f64,
+    /// Seconds over which the compression grows linearly to its final value.
+    pub ramp: f64,
+    /// Spacing of the coupling lattice in metres.
+    pub spacing: f64,
+    /// Centre of the compression in the rest plane (default: the centroid).
+    pub centre: Option<[f64; 2]>,
+    /// Width w of the pinch: the displacement is damped by exp(−r²/w²).
+    #[serde(default = "default_pinch_width")]
+    pub pinch_width: f64,
+}
+
+fn default_pinch_width() -> f64 {
+    0.1
+}
+
+/// `substrate.mode`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SubstrateMode {
+    /// Compressed along x.
+    Uniaxial,
+    /// Compressed along x and y.
+    Biaxial,
+    /// Compressed along x near the centre only.
+    Pinch,
+}
+
+impl Substrate {
+    /// Where the substrate point at rest position `p` is at time `t`.
+    pub fn displaced(&self, p: [f64; 3], centre: [f64; 2], t: f64) -> [f64; 3] {
+        let c = self.compression * (t / self.ramp).clamp(0.0, 1.0);
+        let (dx, dy) = (p[0] - centre[0], p[1] - centre[1]);
+        match self.mode {
+            SubstrateMode::Uniaxial => [p[0] - c * dx, p[1], p[2]],
+            SubstrateMode::Biaxial => [p[0] - c * dx, p[1] - c * dy, p[2]],
+            SubstrateMode::Pinch => {
+                let damping = (-(dx * dx + dy * dy) / (self.pinch_width * self.pinch_width)).exp();
+                [p[0] - c * dx * damping, p[1], p[2]]
+            }
+        }
+    }
 }
 
 impl Default for Sheet {
@@ -60,10 +176,15 @@ impl Default for Sheet {
         Self {
             neighbourhood: Neighbourhood::default(),
             rest: RestCoordinatesFrom::default(),
+            rest_ramp: 0.0,
             constraints: ConstraintKind::default(),
             pins: Vec::new(),
             gravity: default_gravity(),
+            pin_regions: Vec::new(),
+            pin_motion: None,
             obstacles: Vec::new(),
+            obstacle_velocities: Vec::new(),
+            perturbation: None,
         }
     }
 }
@@ -178,7 +299,12 @@ impl IsometryScene {
     /// Makes file paths absolute.
     pub fn resolve_paths(&mut self, base: &Path) {
         self.mesh.resolve_paths(base);
-        for o in &mut self.sheet.obstacles {
+        for o in self
+            .sheet
+            .obstacles
+            .iter_mut()
+            .chain(&mut self.sheet.pin_regions)
+        {
             o.resolve_paths(base);
         }
     }
@@ -201,6 +327,37 @@ impl IsometryScene {
             && !matches!(self.mesh, MeshSource::Grid { .. })
         {
             anyhow::bail!("key `sheet.constraints` = \"warp_weft\" needs a `grid` mesh");
+        }
+        check::in_half_open("sheet.rest_ramp", self.sheet.rest_ramp, 0.0, f64::INFINITY)?;
+        if self.sheet.rest_ramp > 0.0 && self.sheet.constraints != ConstraintKind::Mls {
+            anyhow::bail!("key `sheet.rest_ramp` needs `sheet.constraints` = \"mls\"");
+        }
+        let velocities = self.sheet.obstacle_velocities.len();
+        if velocities != 0 && velocities != self.sheet.obstacles.len() {
+            anyhow::bail!(
+                "key `sheet.obstacle_velocities` has {velocities} entries for {} obstacles",
+                self.sheet.obstacles.len()
+            );
+        }
+        if let Some(p) = &self.sheet.perturbation {
+            check::in_half_open("sheet.perturbation.amplitude", p.amplitude, 0.0, 0.5)?;
+        }
+        match &self.sheet.pin_motion {
+            Some(PinMotionSpec::Translation { ramp, .. }) => {
+                check::in_half_open("sheet.pin_motion.ramp", *ramp, 0.0, f64::INFINITY)?
+            }
+            Some(PinMotionSpec::Rotation { axis, ramp, .. }) => {
+                check::in_half_open("sheet.pin_motion.ramp", *ramp, 0.0, f64::INFINITY)?;
+                let norm = axis.iter().map(|a| a * a).sum::<f64>().sqrt();
+                check::positive("sheet.pin_motion.axis (its length)", norm)?;
+            }
+            None => {}
+        }
+        if let Some(s) = &self.substrate {
+            check::in_open_closed("substrate.compression", s.compression, 0.0, 0.99)?;
+            check::positive("substrate.ramp", s.ramp)?;
+            check::positive("substrate.spacing", s.spacing)?;
+            check::positive("substrate.pinch_width", s.pinch_width)?;
         }
         self.time.check()?;
         check::in_open_closed("projection.tolerance", self.projection.tolerance, 0.0, 1.0)?;
