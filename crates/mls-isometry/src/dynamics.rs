@@ -201,6 +201,8 @@ pub struct Simulation {
     obstacle_velocities: Vec<Vector3<f64>>,
     obstacle_offsets: Vec<Vector3<f64>>,
     pin_motion: Option<KinematicPins>,
+    /// (sample, obstacle) of the contacts of the last projection.
+    contacts: Vec<(usize, usize)>,
     /// Length scale of the contact constraints (mean rest neighbour spacing
     /// is a good choice).
     contact_scale: f64,
@@ -303,6 +305,7 @@ impl Simulation {
             obstacle_velocities: Vec::new(),
             obstacle_offsets: Vec::new(),
             pin_motion: None,
+            contacts: Vec::new(),
             contact_scale: 1.0,
             bending,
             reduced,
@@ -538,7 +541,8 @@ impl Simulation {
     }
 
     /// One time step: the unconstrained step, the projection, and
-    /// `v = (x − xₙ)/Δt`.
+    /// `v = (x − xₙ)/Δt`, without the normal velocity away from an obstacle
+    /// of the samples in contact (inelastic contact).
     ///
     /// # Errors
     /// [`IsometryError::ProjectionDiverged`] when the projection fails.
@@ -563,6 +567,20 @@ impl Simulation {
         let projection = self.project(&mut x)?;
         for ((v, new), old) in self.v.iter_mut().zip(&x).zip(&self.x) {
             *v = (new - old) / dt;
+        }
+        // Inelastic contact: a sample pushed out of an obstacle keeps no
+        // normal velocity away from it beyond the obstacle's own (else the
+        // push-out, up to the tolerance deep, would launch it).
+        for &(a, o) in &self.contacts {
+            let normal = self.obstacles[o].gradient(&x[a]);
+            let norm = normal.norm();
+            if norm > 0.0 {
+                let normal = normal / norm;
+                let away = (self.v[a] - self.obstacle_velocities[o]).dot(&normal);
+                if away > 0.0 {
+                    self.v[a] -= normal * away;
+                }
+            }
         }
         self.x = x;
         self.step += 1;
@@ -624,6 +642,7 @@ impl Simulation {
             }
         }
         total.contacts = active.len();
+        self.contacts = active;
         Ok(total)
     }
 

@@ -1,6 +1,7 @@
 mod constraints;
 mod dynamics;
 mod errors;
+mod kinematics;
 mod locking;
 
 use geom_common::TriMesh;
