@@ -295,6 +295,9 @@ fn bad_scene_keys_are_named() {
     assert!(err.contains("sheet.pin_regions[0]"), "{err}");
     let err = run_error(&square, &["sheet.obstacle_velocities=[[0.0, 0.0, 1.0]]"]);
     assert!(err.contains("sheet.obstacle_velocities"), "{err}");
-    let err = run_error(&square, &["sheet.rest=\"unrolled\""]);
-    assert!(err.contains("sheet.rest"), "{err}");
+    let err = run_error(
+        &square,
+        &["sheet.rest_ramp=0.1", "sheet.constraints=\"edges\""],
+    );
+    assert!(err.contains("sheet.rest_ramp"), "{err}");
 }

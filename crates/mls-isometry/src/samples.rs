@@ -226,7 +226,8 @@ pub fn calibrated(
     for i in 0..rest.len() {
         let f = mls.deformation_gradient(i, positions);
         let eigen = (f.transpose() * f).symmetric_eigen();
-        if !(eigen.eigenvalues.min() > 0.0) {
+        let smallest = eigen.eigenvalues.min();
+        if smallest.is_nan() || smallest <= 0.0 {
             return Err(IsometryError::SingularMoment {
                 sample: i,
                 condition: f64::INFINITY,

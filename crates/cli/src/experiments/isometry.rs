@@ -154,7 +154,8 @@ pub fn run(
     sim.set_pin_motion(scene.sheet.pin_motion.map(pin_motion))?;
     let substrate = match &scene.substrate {
         Some(s) => {
-            let (coupling, rest_targets, centre) = substrate_coupling(s, &samples, spacing)?;
+            let (coupling, rest_targets, centre) =
+                substrate_coupling(s, &samples, sim.positions(), spacing)?;
             sim.set_coupling(Some(coupling));
             Some((s, rest_targets, centre))
         }
@@ -350,11 +351,13 @@ fn pin_motion(spec: PinMotionSpec) -> PinMotion {
 
 /// Couplings at the samples nearest to a lattice of spacing
 /// `substrate.spacing` over the sheet's rest bounding box: each holds the
-/// mass-weighted average of the sample and its mesh neighbours. Returns the
-/// couplings, their rest targets and the compression centre.
+/// mass-weighted average of the sample and its mesh neighbours where it is
+/// at the start (`initial`, the perturbed positions). Returns the couplings,
+/// their initial targets and the compression centre.
 fn substrate_coupling(
     substrate: &Substrate,
     samples: &Samples,
+    initial: &[Vector3<f64>],
     length_scale: f64,
 ) -> Result<(CouplingConstraints, Vec<[f64; 3]>, [f64; 2])> {
     let rest = samples.rest_positions();
@@ -407,7 +410,7 @@ fn substrate_coupling(
             let sum: f64 = ws.iter().sum();
             ns.iter()
                 .zip(ws)
-                .map(|(&n, &w)| rest[n] * w)
+                .map(|(&n, &w)| initial[n] * w)
                 .sum::<Vector3<f64>>()
                 / sum
         })

@@ -119,7 +119,7 @@ fn a_moving_plate_pushes_the_sheet() {
     let moved = plate.translated(offset);
     for p in sim.positions() {
         let d = moved.distance(p);
-        assert!(d >= -1e-3 && d < 1e-3, "{p}: {d}");
+        assert!((-1e-3..1e-3).contains(&d), "{p}: {d}");
     }
 }
 
