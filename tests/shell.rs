@@ -174,7 +174,10 @@ fn director_cylinder_on_the_checkerboard_grid_beats_the_averaged_operator() {
     // The cylinder of radius ½ at 45° to the lines of an 8 × 8
     // alternating-diagonal grid: the director operator's rms distance to
     // the exact surface is a fifth of the averaged operator's (measured
-    // 0.012 against 0.056 in the shell-koiter test of the same case).
+    // 0.012 against 0.056 in the shell-koiter test of the same case). The
+    // exact Hessian is used: with the scene's per-element PSD projection the
+    // averaged operator's Newton solve stalls on this grid (gradient 1.4e-4
+    // after 200 iterations).
     let rms = |operator: &str| {
         let dir = tempfile::tempdir().unwrap();
         let op = format!("shape_operator=\"{operator}\"");
@@ -186,6 +189,7 @@ fn director_cylinder_on_the_checkerboard_grid_beats_the_averaged_operator() {
                 "mesh.ny=8",
                 "mesh.diagonals=\"alternating\"",
                 "rest.direction=[1.0, 1.0]",
+                "solve.psd_projection=false",
                 &op,
             ],
         );

@@ -90,7 +90,7 @@ pub fn run(
         (ConstraintKind::WarpWeft, _) => anyhow::bail!("warp_weft constraints need a grid mesh"),
     };
     let k = bending_modulus(m.young, m.thickness, m.poisson);
-    let bending = QuadraticBending::new(k, &CotanLaplacian::new(&mesh), samples.areas())?;
+    let bending = QuadraticBending::interior(k, &mesh, samples.areas())?;
     let p = &scene.projection;
     let options = StepOptions {
         dt: scene.time.dt,
