@@ -16,7 +16,6 @@
 use std::path::Path;
 
 use anyhow::{Context, Result};
-use geom_common::laplacian::CotanLaplacian;
 use geom_common::sdf::{Obstacle, SignedDistance};
 use geom_common::tangent_plane::{RestCoordinates, plane_fit};
 use geom_common::{TriMesh, io};
