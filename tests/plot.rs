@@ -7,8 +7,15 @@ use std::path::Path;
 
 use dreb_tests::{dreb, test_scene};
 
-/// The figures of a dynamic shell run.
-const FIGURES: [&str; 4] = ["energy", "solver", "residual", "displacement"];
+/// The figures of a dynamic shell run (`scalar_substeps`: the sub-steps per
+/// time step of the step halving, a scalar without a family of its own).
+const FIGURES: [&str; 5] = [
+    "energy",
+    "solver",
+    "residual",
+    "scalar_substeps",
+    "displacement",
+];
 
 /// `dreb run falling_grid.toml` for 5 steps into `out`, recording `record`.
 fn short_run(out: &Path, record: &str) {
