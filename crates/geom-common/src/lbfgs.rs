@@ -29,6 +29,7 @@ use crate::assembly::HessianPattern;
 use crate::error::{Error, Result};
 use crate::newton::{
     Convergence, IterationRecord, LineSearchOptions, NewtonOptions, NewtonReport, Objective,
+    free_gradient,
 };
 
 /// The initial inverse-Hessian estimate $H^0 = \gamma D^{-1}$.
@@ -471,26 +472,6 @@ impl Lbfgs {
         }
         true
     }
-}
-
-/// The gradient at `x` into `grad` and its free part into `grad_free`,
-/// checked finite.
-fn free_gradient<O: Objective + ?Sized>(
-    objective: &mut O,
-    x: &[f64],
-    grad: &mut [f64],
-    grad_free: &mut [f64],
-) -> Result<()> {
-    objective.gradient_into(x, grad);
-    let pattern = objective.pattern();
-    pattern.gather_free(grad, grad_free);
-    if let Some(i) = grad_free.iter().position(|g| !g.is_finite()) {
-        return Err(Error::NonFinite {
-            what: "gradient",
-            index: pattern.free_dofs()[i],
-        });
-    }
-    Ok(())
 }
 
 /// One-shot [`Lbfgs::minimize`].

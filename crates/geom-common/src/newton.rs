@@ -298,15 +298,7 @@ impl Newton {
         };
         let mut step_converged = false;
         for iteration in 0..=options.max_iterations {
-            objective.gradient_into(x, &mut self.grad);
-            let pattern = objective.pattern();
-            pattern.gather_free(&self.grad, &mut self.grad_free);
-            if let Some(i) = self.grad_free.iter().position(|g| !g.is_finite()) {
-                return Err(Error::NonFinite {
-                    what: "gradient",
-                    index: pattern.free_dofs()[i],
-                });
-            }
+            free_gradient(objective, x, &mut self.grad, &mut self.grad_free)?;
             let gradient_norm = norm2(&self.grad_free);
             report.iterations = iteration;
             report.energy = energy;
@@ -433,4 +425,24 @@ fn norm2(a: &[f64]) -> f64 {
 
 fn norm_inf(a: &[f64]) -> f64 {
     a.iter().fold(0.0, |m, v| m.max(v.abs()))
+}
+
+/// The gradient at `x` into `grad` and its free part into `grad_free`,
+/// checked finite.
+pub(crate) fn free_gradient<O: Objective + ?Sized>(
+    objective: &mut O,
+    x: &[f64],
+    grad: &mut [f64],
+    grad_free: &mut [f64],
+) -> Result<()> {
+    objective.gradient_into(x, grad);
+    let pattern = objective.pattern();
+    pattern.gather_free(grad, grad_free);
+    if let Some(i) = grad_free.iter().position(|g| !g.is_finite()) {
+        return Err(Error::NonFinite {
+            what: "gradient",
+            index: pattern.free_dofs()[i],
+        });
+    }
+    Ok(())
 }
