@@ -120,7 +120,7 @@ fn measure(
 pub fn run(args: &IsometryBenchArgs) -> Result<ExitCode> {
     let mut report = Report {
         optimized: !cfg!(debug_assertions),
-        load_average: load_average(),
+        load_average: super::load_average(),
         cases: Vec::new(),
     };
     let max_samples = args.max_samples.unwrap_or(usize::MAX);
@@ -177,18 +177,8 @@ fn cpu_seconds() -> Option<f64> {
     Some((ticks(11)? + ticks(12)?) / 100.0)
 }
 
-fn load_average() -> Option<f64> {
-    let text = std::fs::read_to_string("/proc/loadavg").ok()?;
-    text.split_whitespace().next()?.parse().ok()
-}
-
 fn print_table(report: &Report) {
-    if !report.optimized {
-        println!("warning: built without optimisations; use `cargo run --release`");
-    }
-    if let Some(load) = report.load_average {
-        println!("load average (1 min): {load:.2}");
-    }
+    super::print_header(report.optimized, report.load_average);
     println!("Isometric sheet, Δt = 1e-3 s: time and projection work per timed step");
     println!(
         "{:>15} {:>8} {:>5} {:>6} {:>6} {:>12} {:>12} {:>8} {:>8} {:>8} {:>9}",

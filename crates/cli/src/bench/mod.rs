@@ -28,3 +28,20 @@ pub fn run(command: &BenchCommand) -> anyhow::Result<ExitCode> {
         BenchCommand::Isometry(args) => isometry::run(args),
     }
 }
+
+/// The 1-minute load average of the machine (Linux `/proc/loadavg`).
+fn load_average() -> Option<f64> {
+    let text = std::fs::read_to_string("/proc/loadavg").ok()?;
+    text.split_whitespace().next()?.parse().ok()
+}
+
+/// The lines every benchmark table starts with: a warning for an
+/// unoptimised build and the load average the figures were taken at.
+fn print_header(optimized: bool, load_average: Option<f64>) {
+    if !optimized {
+        println!("warning: built without optimisations; use `cargo run --release`");
+    }
+    if let Some(load) = load_average {
+        println!("load average (1 min): {load:.2}");
+    }
+}

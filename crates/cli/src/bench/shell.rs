@@ -64,7 +64,7 @@ pub fn run(args: &ShellBenchArgs) -> Result<ExitCode> {
         .collect::<std::result::Result<Vec<_>, _>>()?;
     let mut report = Report {
         optimized: !cfg!(debug_assertions),
-        load_average: load_average(),
+        load_average: super::load_average(),
         assembly: Vec::new(),
         newton_iteration: Vec::new(),
     };
@@ -131,18 +131,8 @@ fn fastest(repeats: u32, mut f: impl FnMut() -> Result<()>) -> Result<f64> {
     Ok(best)
 }
 
-pub(super) fn load_average() -> Option<f64> {
-    let text = std::fs::read_to_string("/proc/loadavg").ok()?;
-    text.split_whitespace().next()?.parse().ok()
-}
-
 fn print_table(report: &Report) {
-    if !report.optimized {
-        println!("warning: built without optimisations; use `cargo run --release`");
-    }
-    if let Some(load) = report.load_average {
-        println!("load average (1 min): {load:.2}");
-    }
+    super::print_header(report.optimized, report.load_average);
     println!("Koiter value + gradient + Hessian assembly (one pass, into the CSR matrix)");
     println!(
         "{:>8} {:>8} {:>12} {:>14}",

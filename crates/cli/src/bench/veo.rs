@@ -77,7 +77,7 @@ pub fn run(args: &VeoBenchArgs) -> Result<ExitCode> {
     let rest = sim.object().rest_positions().to_vec();
     let mut report = Report {
         optimized: !cfg!(debug_assertions),
-        load_average: super::shell::load_average(),
+        load_average: super::load_average(),
         spacing: args.spacing,
         points: n,
         threads: rayon::current_num_threads(),
