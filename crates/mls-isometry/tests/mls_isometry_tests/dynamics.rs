@@ -234,3 +234,44 @@ fn interior_bending_vanishes_at_flat_states_where_all_rows_do_not() {
     // It still bends: a cylinder wrap has interior energy.
     assert!(interior.energy(&onto_cylinder(mesh.positions(), 0.5)) > 0.0);
 }
+
+#[test]
+fn fallback_alone_reaches_the_tolerance_with_the_deviator_pair() {
+    // Fast Projections skipped: the augmented-Lagrangian fallback takes a
+    // perturbed bent sheet (strain 0.13) to the tolerance 1e-3, and the
+    // sheet's centre of mass moves less than 1e-6 of the largest
+    // displacement (every constraint is translation invariant, so the
+    // stationarity of each subproblem conserves momentum; the subproblems
+    // are solved inexactly). With the pair of eq. 3.2 the same run stalls
+    // at a strain of 1.5e-3: its constraint values there are the squared
+    // deviatoric strain (4e-6), which the penalty hardly sees.
+    let mesh = sheet(1.0, 6, 0.3, 2);
+    let (samples, c) = mls(&mesh, 1);
+    let c = c.with_form(mls_isometry::IsometryForm::TraceDeviator);
+    let m = samples.masses();
+    let x0 = perturbed(&onto_cylinder(samples.rest_positions(), 0.6), 0.01, 4);
+    let mut x = x0.clone();
+    let options = ProjectionOptions {
+        tolerance: 1e-3,
+        max_iterations: 0,
+        ..Default::default()
+    };
+    let stats = Projector::new()
+        .project(&[&c], &mut x, m, &vec![true; m.len()], 1e-3, &options, 0)
+        .unwrap();
+    assert!(
+        stats.fallback && stats.converged && stats.violation <= 1e-3,
+        "{stats:?}"
+    );
+    let moved = x
+        .iter()
+        .zip(&x0)
+        .map(|(a, b)| (a - b).norm())
+        .fold(0.0, f64::max);
+    let total: f64 = m.iter().sum();
+    let drift = (momentum(&x, m) - momentum(&x0, m)).norm() / total;
+    assert!(
+        drift < 1e-6 * moved,
+        "centre of mass moved {drift:e} (largest {moved:e})"
+    );
+}

@@ -22,9 +22,8 @@
 //!
 //! When the violation stops decreasing, or after `max_iterations`, the
 //! projection switches to a true projection `min ½‖x − x₀‖²_M s.t. C(x) = 0`
-//! by the augmented Lagrangian method, whose Gauss–Newton steps
-//! `(M + ρJᵀJ)⁻¹` are applied through the Woodbury identity with the same
-//! constraint-space matrix `J M⁻¹ Jᵀ + I/ρ`.
+//! by the augmented Lagrangian method with exact-Hessian Newton subproblems
+//! ([`augmented_lagrangian`]).
 //!
 //! The matrix's sparsity pattern (constraints sharing a free sample) and
 //! its symbolic Cholesky analysis are computed once and reused as long as
@@ -37,6 +36,8 @@
 //! those of Fast Projections with inexact solves (relative residual
 //! [`ProjectionOptions::solver_tolerance`]). Reductions are summed in fixed
 //! chunks, so the result does not depend on the number of threads.
+
+mod augmented_lagrangian;
 
 use geom_common::linear_solver::{ShiftOptions, ShiftWeights, SparseCholesky};
 use nalgebra::{DMatrix, Matrix3, SymmetricEigen, Vector3};
@@ -170,6 +171,8 @@ struct Layout {
     diagonal: Vec<usize>,
     cholesky: SparseCholesky,
     free: Vec<bool>,
+    /// The fallback's system, built at its first use.
+    fallback: Option<augmented_lagrangian::FallbackSystem>,
 }
 
 /// Reusable state of the projection: the cached pattern, buffers, and the
@@ -355,6 +358,7 @@ impl Layout {
             diagonal,
             cholesky,
             free: free.to_vec(),
+            fallback: None,
         })
     }
 
@@ -966,10 +970,9 @@ impl Projector {
         Ok(stats)
     }
 
-    /// `min ½‖x − x₀‖²_M s.t. C(x) = 0` by the method of multipliers with
-    /// Gauss–Newton inner steps and a backtracking line search on
-    /// `Φ = ½‖x − x₀‖²_M + μᵀC + (ρ/2)‖C‖²`. Returns the final violation,
-    /// the worst group and the Gauss–Newton iterations done.
+    /// The fallback ([`augmented_lagrangian`]) with `ρ` from the scale of
+    /// `J M⁻¹ Jᵀ` (`1/ρ` is 10⁻³ of its mean diagonal). Returns the final
+    /// violation, the worst group and the Newton iterations done.
     fn augmented_lagrangian(
         &mut self,
         layout: &mut Layout,
@@ -979,128 +982,21 @@ impl Projector {
         masses: &[f64],
         options: &ProjectionOptions,
     ) -> Result<(f64, usize, usize)> {
-        let n = x.len();
         let num_rows = layout.num_rows();
-        let mut mu = vec![0.0; num_rows];
-        let mut iterations = 0;
-        // ρ from the scale of J M⁻¹ Jᵀ: 1/ρ is 10⁻³ of its mean diagonal.
         layout.evaluate(sets, x, &mut self.values, &mut self.jacobian);
-        layout.assemble(
-            &self.jacobian,
-            &self.inverse_mass,
-            1.0,
-            0.0,
-            &mut self.matrix,
-        );
-        let mean_diag =
-            layout.diagonal.iter().map(|&k| self.matrix[k]).sum::<f64>() / num_rows.max(1) as f64;
-        let mut rho = 1e3 / mean_diag.max(f64::MIN_POSITIVE);
-        let (mut violation, mut worst) = layout.violation(sets, x);
-        let merit = |layout: &Layout,
-                     values: &mut Vec<f64>,
-                     jacobian: &mut Vec<f64>,
-                     y: &[Vector3<f64>],
-                     mu: &[f64],
-                     rho: f64| {
-            layout.evaluate(sets, y, values, jacobian);
-            let kinetic: f64 = y
-                .iter()
-                .zip(x0)
-                .zip(masses)
-                .zip(&layout.free)
-                .filter(|(_, f)| **f)
-                .map(|(((a, b), m), _)| 0.5 * m * (a - b).norm_squared())
-                .sum();
-            kinetic
-                + values
-                    .iter()
-                    .zip(mu)
-                    .map(|(c, m)| m * c + 0.5 * rho * c * c)
-                    .sum::<f64>()
-        };
-        let mut trial = x.to_vec();
-        for _ in 0..options.max_fallback_iterations {
-            let previous = violation;
-            for _ in 0..4 {
-                let phi = merit(layout, &mut self.values, &mut self.jacobian, x, &mu, rho);
-                // G = M(x − x₀) + Jᵀ(μ + ρC); u = M⁻¹G.
-                let weights: Vec<f64> = self
-                    .values
-                    .iter()
-                    .zip(&mu)
-                    .map(|(c, m)| m + rho * c)
-                    .collect();
-                let jt = layout.transpose_mul(&self.jacobian, &weights, n);
-                let grad: Vec<Vector3<f64>> = (0..n)
-                    .map(|a| {
-                        if layout.free[a] {
-                            (x[a] - x0[a]) * masses[a] + jt[a]
-                        } else {
-                            Vector3::zeros()
-                        }
-                    })
-                    .collect();
-                let u: Vec<Vector3<f64>> = (0..n).map(|a| self.inverse_mass[a] * grad[a]).collect();
-                layout.assemble(
-                    &self.jacobian,
-                    &self.inverse_mass,
-                    1.0,
-                    1.0 / rho,
-                    &mut self.matrix,
-                );
-                layout.factor(&self.matrix)?;
-                let mut w = vec![0.0; num_rows];
-                layout.mul(&self.jacobian, &u, &mut w);
-                layout.cholesky.solve_in_place(&mut w);
-                let jw = layout.transpose_mul(&self.jacobian, &w, n);
-                let dx: Vec<Vector3<f64>> = (0..n)
-                    .map(|a| self.inverse_mass[a] * jw[a] - u[a])
-                    .collect();
-                let slope: f64 = grad.iter().zip(&dx).map(|(g, d)| g.dot(d)).sum();
-                iterations += 1;
-                if slope >= 0.0 {
-                    break;
-                }
-                let mut t = 1.0;
-                let mut accepted = false;
-                for _ in 0..30 {
-                    for a in 0..n {
-                        trial[a] = x[a] + dx[a] * t;
-                    }
-                    let phi_t = merit(
-                        layout,
-                        &mut self.values,
-                        &mut self.jacobian,
-                        &trial,
-                        &mu,
-                        rho,
-                    );
-                    if phi_t <= phi + 1e-4 * t * slope {
-                        accepted = true;
-                        break;
-                    }
-                    t *= 0.5;
-                }
-                if !accepted {
-                    break;
-                }
-                x.copy_from_slice(&trial);
-                if -slope <= 1e-14 * phi.abs().max(f64::MIN_POSITIVE) {
-                    break;
-                }
-            }
-            (violation, worst) = layout.violation(sets, x);
-            if !violation.is_finite() || violation <= options.tolerance {
-                break;
-            }
-            layout.evaluate(sets, x, &mut self.values, &mut self.jacobian);
-            mu.iter_mut()
-                .zip(&self.values)
-                .for_each(|(m, c)| *m += rho * c);
-            if violation > 0.25 * previous {
-                rho *= 10.0;
-            }
-        }
-        Ok((violation, worst, iterations))
+        self.shift.resize(num_rows, 0.0);
+        layout.row_diagonal(&self.jacobian, &self.inverse_mass, 1.0, &mut self.shift);
+        let mean_diag = self.shift.iter().sum::<f64>() / num_rows.max(1) as f64;
+        let rho = 1e3 / mean_diag.max(f64::MIN_POSITIVE);
+        augmented_lagrangian::project(
+            layout,
+            sets,
+            x,
+            x0,
+            masses,
+            options.tolerance,
+            options.max_fallback_iterations,
+            rho,
+        )
     }
 }
