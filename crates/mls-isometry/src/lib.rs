@@ -43,7 +43,9 @@ pub mod samples;
 mod sparse;
 
 pub use bending::{QuadraticBending, bending_modulus};
-pub use constraints::{ConstraintSet, CouplingConstraints, EdgeConstraints, IsometryConstraints};
+pub use constraints::{
+    ConstraintSet, CouplingConstraints, EdgeConstraints, IsometryConstraints, IsometryForm,
+};
 pub use dynamics::{PinMotion, Simulation, StepOptions, StepStats};
 pub use error::{IsometryError, Result};
 pub use projection::{ProjectionOptions, ProjectionStats, Projector};

@@ -75,11 +75,12 @@ pub fn run(
         RestCoordinatesFrom::PlaneFit => &fitted,
         RestCoordinatesFrom::Pattern => samples.rest_coordinates(),
     };
-    let mls = IsometryConstraints::new(target, samples.masses())?;
+    let form = scene.sheet.isometry.form();
+    let mls = IsometryConstraints::new(target, samples.masses())?.with_form(form);
     let ramp = scene.sheet.rest_ramp;
     let constraints: Box<dyn ConstraintSet> = match (scene.sheet.constraints, &scene.mesh) {
         (ConstraintKind::Mls, _) if ramp > 0.0 => {
-            Box::new(IsometryConstraints::new(&fitted, samples.masses())?)
+            Box::new(IsometryConstraints::new(&fitted, samples.masses())?.with_form(form))
         }
         (ConstraintKind::Mls, _) => Box::new(mls.clone()),
         (ConstraintKind::Edges, _) => Box::new(EdgeConstraints::from_mesh(&mesh)?),
@@ -195,7 +196,8 @@ pub fn run(
                 .collect();
             let rest = RestCoordinates::from_parts(samples.neighbourhoods(), coordinates);
             let blended = IsometryConstraints::new(&rest, samples.masses())
-                .with_context(|| format!("rest coordinates at t = {t:.6e} s"))?;
+                .with_context(|| format!("rest coordinates at t = {t:.6e} s"))?
+                .with_form(form);
             sim.set_constraints(Box::new(blended));
         }
         let stats = sim

@@ -53,6 +53,11 @@ pub struct Sheet {
     /// "warp_weft" (grid edges without diagonals; needs a grid mesh).
     #[serde(default)]
     pub constraints: ConstraintKind,
+    /// The pair of MLS constraints: "trace_determinant" (g_tr, g_det of
+    /// thesis eq. 3.2, default) or "trace_deviator" (g_tr and the
+    /// deviatoric strain, which converges at tight tolerances).
+    #[serde(default)]
+    pub isometry: IsometryPair,
     /// Samples held fixed.
     #[serde(default)]
     pub pins: Vec<usize>,
@@ -178,6 +183,7 @@ impl Default for Sheet {
             rest: RestCoordinatesFrom::default(),
             rest_ramp: 0.0,
             constraints: ConstraintKind::default(),
+            isometry: IsometryPair::default(),
             pins: Vec::new(),
             gravity: default_gravity(),
             pin_regions: Vec::new(),
@@ -242,6 +248,27 @@ pub enum ConstraintKind {
     Edges,
     /// Warp and weft edges of a grid (Goldenthal et al. 2007).
     WarpWeft,
+}
+
+/// `sheet.isometry`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum IsometryPair {
+    /// `g_tr`, `g_det` (thesis eq. 3.2).
+    #[default]
+    TraceDeterminant,
+    /// `g_tr`, `g_dev` ([`mls_isometry::IsometryForm::TraceDeviator`]).
+    TraceDeviator,
+}
+
+impl IsometryPair {
+    /// The library's form.
+    pub fn form(self) -> mls_isometry::IsometryForm {
+        match self {
+            Self::TraceDeterminant => mls_isometry::IsometryForm::TraceDeterminant,
+            Self::TraceDeviator => mls_isometry::IsometryForm::TraceDeviator,
+        }
+    }
 }
 
 /// `[material]` of an inextensible sheet: the bending stiffness follows from
@@ -329,6 +356,11 @@ impl IsometryScene {
             anyhow::bail!("key `sheet.constraints` = \"warp_weft\" needs a `grid` mesh");
         }
         check::in_half_open("sheet.rest_ramp", self.sheet.rest_ramp, 0.0, f64::INFINITY)?;
+        if self.sheet.isometry != IsometryPair::default()
+            && self.sheet.constraints != ConstraintKind::Mls
+        {
+            anyhow::bail!("key `sheet.isometry` needs `sheet.constraints` = \"mls\"");
+        }
         if self.sheet.rest_ramp > 0.0 && self.sheet.constraints != ConstraintKind::Mls {
             anyhow::bail!("key `sheet.rest_ramp` needs `sheet.constraints` = \"mls\"");
         }

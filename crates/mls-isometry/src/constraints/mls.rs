@@ -7,6 +7,29 @@ use nalgebra::{DMatrixViewMut, Matrix2, Matrix3x2, SMatrix, Vector3};
 use super::ConstraintSet;
 use crate::error::{IsometryError, Result};
 
+/// Which second constraint accompanies `g_tr = tr(C) − 2`, `C = FᵀF`.
+///
+/// Both pairs vanish exactly when `C = I`. They differ in how the second
+/// constraint grows with the deviatoric strain `d = |dev C|`, the half
+/// difference of the eigenvalues of `C`: `g_det = det C − 1` is
+/// `−d² + O(tr)` when `g_tr = 0`, so at the isometric state its gradient
+/// equals that of `g_tr` (`adj C = I`) and the pair is rank one there, while
+/// `g_dev` grows like `d` and its gradient is orthogonal to that of `g_tr`
+/// in strain space.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum IsometryForm {
+    /// `g_det = det(C) − 1` (thesis eq. 3.2).
+    #[default]
+    TraceDeterminant,
+    /// `g_dev = √(d² + δ²) − δ` with `d² = ((C₁₁ − C₂₂)/2)² + C₁₂²` and
+    /// `δ =` [`DEVIATOR_SMOOTHING`], which makes it smooth at `d = 0`.
+    TraceDeviator,
+}
+
+/// The smoothing `δ` of [`IsometryForm::TraceDeviator`]: below this
+/// deviatoric strain the constraint is quadratic.
+pub const DEVIATOR_SMOOTHING: f64 = 1e-6;
+
 /// Two constraints per sample `i` on its MLS deformation gradient `Fᵢ`
 /// (thesis §3.3, mass weights `W = diag(mⱼ)`):
 ///
@@ -19,6 +42,7 @@ use crate::error::{IsometryError, Result};
 #[derive(Debug, Clone)]
 pub struct IsometryConstraints {
     stencils: PlateStencils,
+    form: IsometryForm,
     /// Per sample: itself, then its neighbours (the stencil's local order).
     nodes: Vec<usize>,
     offsets: Vec<usize>,
@@ -55,9 +79,21 @@ impl IsometryConstraints {
         }
         Ok(Self {
             stencils,
+            form: IsometryForm::TraceDeterminant,
             nodes,
             offsets,
         })
+    }
+
+    /// The same constraints with the second one of `form`.
+    pub fn with_form(mut self, form: IsometryForm) -> Self {
+        self.form = form;
+        self
+    }
+
+    /// The pair of constraints in use.
+    pub fn form(&self) -> IsometryForm {
+        self.form
     }
 
     /// The MLS stencils.
@@ -108,6 +144,46 @@ pub(crate) fn det_hessian(F: &Matrix3x2<f64>) -> SMatrix<f64, 6, 6> {
     h
 }
 
+/// `g_dev` of [`IsometryForm::TraceDeviator`] and `∂g_dev/∂C`
+/// (symmetric): `(1/2r) [[s, t], [t, −s]]` with `s = (C₁₁ − C₂₂)/2`,
+/// `t = C₁₂`, `r = √(s² + t² + δ²)`.
+#[allow(non_snake_case)]
+fn deviator(C: &Matrix2<f64>) -> (f64, Matrix2<f64>) {
+    let (s, t) = (0.5 * (C[(0, 0)] - C[(1, 1)]), 0.5 * (C[(0, 1)] + C[(1, 0)]));
+    let r = (s * s + t * t + DEVIATOR_SMOOTHING * DEVIATOR_SMOOTHING).sqrt();
+    (
+        r - DEVIATOR_SMOOTHING,
+        Matrix2::new(s, t, t, -s) / (2.0 * r),
+    )
+}
+
+/// `∂²g_dev/∂vec(F)²` (6×6, column-major vec): the derivative of `2F G`,
+/// `G = ∂g_dev/∂C`, along `dF` is `2 dF G + 2F dG`, with `dG` from
+/// `d(s/r) = ds/r − s (s ds + t dt)/r³` and likewise for `t`.
+#[allow(non_snake_case)]
+fn deviator_hessian(F: &Matrix3x2<f64>) -> SMatrix<f64, 6, 6> {
+    let C = F.tr_mul(F);
+    let (s, t) = (0.5 * (C[(0, 0)] - C[(1, 1)]), 0.5 * (C[(0, 1)] + C[(1, 0)]));
+    let r = (s * s + t * t + DEVIATOR_SMOOTHING * DEVIATOR_SMOOTHING).sqrt();
+    let G = Matrix2::new(s, t, t, -s) / (2.0 * r);
+    let mut h = SMatrix::<f64, 6, 6>::zeros();
+    for col in 0..6 {
+        let mut dF = Matrix3x2::zeros();
+        dF[(col % 3, col / 3)] = 1.0;
+        let dC = dF.tr_mul(F) + F.tr_mul(&dF);
+        let (ds, dt) = (
+            0.5 * (dC[(0, 0)] - dC[(1, 1)]),
+            0.5 * (dC[(0, 1)] + dC[(1, 0)]),
+        );
+        let common = (s * ds + t * dt) / (r * r * r);
+        let (dsr, dtr) = (ds / r - s * common, dt / r - t * common);
+        let dG = Matrix2::new(dsr, dtr, dtr, -dsr) * 0.5;
+        let d = dF * G * 2.0 + F * dG * 2.0;
+        h.column_mut(col).copy_from_slice(d.as_slice());
+    }
+    h
+}
+
 impl ConstraintSet for IsometryConstraints {
     fn num_groups(&self) -> usize {
         self.stencils.len()
@@ -126,11 +202,21 @@ impl ConstraintSet for IsometryConstraints {
         let F = self.deformation_gradient(g, y);
         let C = F.tr_mul(&F);
         values[0] = C.trace() - 2.0;
-        values[1] = C.determinant() - 1.0;
-        let (tr_row, det_row) = jacobian.split_at_mut(jacobian.len() / 2);
+        let (tr_row, second_row) = jacobian.split_at_mut(jacobian.len() / 2);
         self.stencils.gradient_into(g, &(F * 2.0), tr_row);
+        let dg_dC = match self.form {
+            IsometryForm::TraceDeterminant => {
+                values[1] = C.determinant() - 1.0;
+                adjugate(&C)
+            }
+            IsometryForm::TraceDeviator => {
+                let (value, gradient) = deviator(&C);
+                values[1] = value;
+                gradient
+            }
+        };
         self.stencils
-            .gradient_into(g, &(F * adjugate(&C) * 2.0), det_row);
+            .gradient_into(g, &(F * dg_dC * 2.0), second_row);
     }
 
     #[allow(non_snake_case)]
@@ -142,8 +228,11 @@ impl ConstraintSet for IsometryConstraints {
         hessian: DMatrixViewMut<'_, f64>,
     ) {
         let F = self.deformation_gradient(g, y);
-        let h = det_hessian(&F) * multipliers[1]
-            + SMatrix::<f64, 6, 6>::identity() * (2.0 * multipliers[0]);
+        let second = match self.form {
+            IsometryForm::TraceDeterminant => det_hessian(&F),
+            IsometryForm::TraceDeviator => deviator_hessian(&F),
+        };
+        let h = second * multipliers[1] + SMatrix::<f64, 6, 6>::identity() * (2.0 * multipliers[0]);
         self.stencils.hessian_into(g, &h, hessian);
     }
 

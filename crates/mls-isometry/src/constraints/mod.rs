@@ -20,7 +20,7 @@ mod mls;
 pub use contact::ContactConstraints;
 pub use coupling::CouplingConstraints;
 pub use edges::EdgeConstraints;
-pub use mls::IsometryConstraints;
+pub use mls::{DEVIATOR_SMOOTHING, IsometryConstraints, IsometryForm};
 
 use nalgebra::{DMatrixViewMut, Vector3};
 

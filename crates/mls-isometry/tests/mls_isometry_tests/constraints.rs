@@ -2,8 +2,8 @@
 //! differences; invariance; the isometric cylinder.
 
 use geom_common::testing::{check_gradient, check_hessian};
-use mls_isometry::EdgeConstraints;
 use mls_isometry::constraints::{ConstraintSet, constraint_values, max_violation};
+use mls_isometry::{EdgeConstraints, IsometryForm};
 use nalgebra::{DMatrix, Vector3};
 
 use super::*;
@@ -93,6 +93,56 @@ fn mls_gradients_and_hessians_match_finite_differences() {
     let y = perturbed(&onto_cylinder(samples.rest_positions(), 0.4), 0.03, 5);
     // corner, edge and interior samples
     check_set(&c, &y, &[0, 3, 14, 20, 35]);
+}
+
+#[test]
+fn deviator_form_gradients_and_hessians_match_finite_differences() {
+    let mesh = sheet(1.0, 5, 0.3, 3);
+    let (samples, c) = mls(&mesh, 1);
+    let c = c.with_form(IsometryForm::TraceDeviator);
+    let y = perturbed(&onto_cylinder(samples.rest_positions(), 0.4), 0.03, 5);
+    check_set(&c, &y, &[0, 3, 14, 20, 35]);
+}
+
+#[test]
+fn deviator_form_has_the_same_zero_set_and_a_regular_second_constraint() {
+    // On a uniaxial stretch F = diag(1 + e, 1) (embedded), g_det grows like
+    // e while g_tr = 0 is violated; on a pure shear of the strain (principal
+    // stretches 1 ± e with tr fixed to first order) g_det = O(e²) but g_dev
+    // = O(e): its slope at the isometric state does not vanish.
+    let mesh = sheet(1.0, 4, 0.0, 1);
+    let (samples, thesis) = mls(&mesh, 1);
+    let deviator = thesis.clone().with_form(IsometryForm::TraceDeviator);
+    let rest = samples.rest_positions();
+    let second = |set: &dyn ConstraintSet, y: &[Vector3<f64>]| {
+        constraint_values(set, y)
+            .chunks(2)
+            .map(|g| g[1].abs())
+            .fold(0.0, f64::max)
+    };
+    for set in [&thesis as &dyn ConstraintSet, &deviator] {
+        assert!(constraint_values(set, rest).iter().all(|g| g.abs() < 1e-12));
+        let (v, _) = max_violation(set, &rigid(rest));
+        assert!(v < 1e-12);
+    }
+    let sheared = |e: f64| -> Vec<Vector3<f64>> {
+        rest.iter()
+            .map(|p| Vector3::new(p.x * (1.0 + e), p.y * (1.0 - e), p.z))
+            .collect()
+    };
+    let (small, large) = (sheared(1e-4), sheared(1e-3));
+    let rate = |set: &dyn ConstraintSet| (second(set, &large) / second(set, &small)).log10();
+    // Ten times the strain: g_det (thesis eq. 3.2) ≈ 100×, g_dev ≈ 10×.
+    assert!(
+        (rate(&thesis) - 2.0).abs() < 0.05,
+        "g_det rate {}",
+        rate(&thesis)
+    );
+    assert!(
+        (rate(&deviator) - 1.0).abs() < 0.05,
+        "g_dev rate {}",
+        rate(&deviator)
+    );
 }
 
 #[test]
