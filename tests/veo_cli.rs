@@ -383,3 +383,61 @@ fn bad_inputs_are_named_errors() {
         &["deformed", "3 entries, expected 24"],
     );
 }
+
+#[test]
+fn ctrl_c_stops_learning_after_an_epoch_and_writes_the_field() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = generate(dir.path());
+    let run = dir.path().join("run");
+    let mut child = std::process::Command::new(dreb_tests::dreb_binary())
+        .args([
+            "veo",
+            "learn",
+            "--data",
+            path(&data),
+            "--epochs",
+            "1000000",
+            "--homogeneous-epochs",
+            "0",
+            "--out",
+            path(&run),
+            "--record",
+            "mcap",
+        ])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("dreb starts");
+    // The recording is flushed after every epoch (a few hundred bytes
+    // each); 5 KB is a few epochs past the 3 KB of the start.
+    let recording = run.join("recording.mcap");
+    let start = std::time::Instant::now();
+    while !std::fs::metadata(&recording).is_ok_and(|m| m.len() > 5000) {
+        if let Some(status) = child.try_wait().unwrap() {
+            panic!("dreb ended early: {status}");
+        }
+        assert!(
+            start.elapsed().as_secs() < 300,
+            "the recording did not grow"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let sent = std::process::Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(sent.success());
+    let output = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(output.status.code(), Some(130), "{stderr}");
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("report.json")).unwrap()).unwrap();
+    assert_eq!(report["status"], "interrupted");
+    let learning = &report["result"]["learning"];
+    assert_eq!(learning["stopped_early"], true, "{learning}");
+    let epochs = learning["epochs"].as_u64().unwrap();
+    assert!(epochs > 0 && epochs < 1_000_000, "{epochs}");
+    assert_eq!(losses(learning).len() as u64, epochs + 1);
+    assert!(report["result"]["table_4_1"].is_null());
+    assert_eq!(positions(&run.join("learned.ply")).len(), 24);
+}

@@ -38,6 +38,7 @@
 //! across epochs (adjoint method). Sums run in frame order, so results do
 //! not depend on the number of threads beyond the solver's round-off.
 
+use std::ops::ControlFlow;
 use std::sync::Mutex;
 use std::time::Instant;
 
@@ -207,6 +208,21 @@ pub struct LearningReport {
     pub epochs: usize,
     /// Wall time in seconds.
     pub wall_seconds: f64,
+    /// Whether the observer of [`Learner::learn_with`] stopped the run
+    /// before its epochs or its loss tolerance were reached.
+    pub stopped_early: bool,
+}
+
+/// What the observer of [`Learner::learn_with`] sees after each epoch.
+#[derive(Debug, Clone, Copy)]
+pub struct EpochState<'a> {
+    /// Epochs done: 0 for the initial parameters, then 1, 2, ….
+    pub epoch: usize,
+    /// The training loss (with smoothness term) at `lame`, as in
+    /// [`LearningReport::loss_history`]`[epoch]`.
+    pub loss: f64,
+    /// The current field.
+    pub lame: &'a LameField,
 }
 
 struct TrainingFrame<'a> {
@@ -348,6 +364,22 @@ impl<'s> Learner<'s> {
     /// (with L-BFGS, a failed forward solve at a line-search trial is
     /// backtracked instead).
     pub fn learn(&self, initial: &LameField, options: &LearningOptions) -> Result<LearningReport> {
+        self.learn_with(initial, options, |_| ControlFlow::Continue(()))
+    }
+
+    /// [`learn`](Self::learn), calling `observer` with the initial state
+    /// (epoch 0) and after every epoch. When it returns
+    /// [`ControlFlow::Break`], the run stops there and reports the field
+    /// and losses so far, with [`LearningReport::stopped_early`] set.
+    ///
+    /// # Errors
+    /// As [`learn`](Self::learn).
+    pub fn learn_with(
+        &self,
+        initial: &LameField,
+        options: &LearningOptions,
+        mut observer: impl FnMut(&EpochState<'_>) -> ControlFlow<()>,
+    ) -> Result<LearningReport> {
         let start = Instant::now();
         let n = self.simulator.object().len();
         let groups = ParameterGroups::new(&options.grouping, n)?;
@@ -375,13 +407,17 @@ impl<'s> Learner<'s> {
         let mut epochs = 0;
         let (mut loss, mut d_theta, mut lame) = evaluate(&theta)?;
         loss_history.push(loss);
+        let mut observe = |epoch: usize, loss: f64, lame: &LameField| {
+            observer(&EpochState { epoch, loss, lame }).is_break()
+        };
+        let mut stopped_early = observe(0, loss, &lame);
         let mut adam = Adam::new(theta.len());
         let mut rate = options.learning_rate;
         let mut lbfgs = match options.optimizer {
             Optimizer::Lbfgs { memory, .. } => Some(Lbfgs::new(memory)),
             Optimizer::Adam => None,
         };
-        while epochs < options.epochs && loss > options.loss_tolerance {
+        while !stopped_early && epochs < options.epochs && loss > options.loss_tolerance {
             match (&mut lbfgs, options.optimizer) {
                 (Some(memory), Optimizer::Lbfgs { max_step, .. }) => {
                     let Some(accepted) = memory.iterate(&theta, loss, &d_theta, max_step, |t| {
@@ -407,12 +443,16 @@ impl<'s> Learner<'s> {
             }
             loss_history.push(loss);
             epochs += 1;
+            stopped_early = observe(epochs, loss, &lame);
         }
+        let stopped_early =
+            stopped_early && epochs < options.epochs && loss > options.loss_tolerance;
         Ok(LearningReport {
             lame,
             loss_history,
             epochs,
             wall_seconds: start.elapsed().as_secs_f64(),
+            stopped_early,
         })
     }
 

@@ -53,8 +53,8 @@ pub use forward::{
     Contact, ForwardOptions, ForwardReport, HessianKind, Loads, Simulator, VeoEnergy,
 };
 pub use learning::{
-    GradientMethod, Grouping, Learner, LearningOptions, LearningReport, LossGradient, Observation,
-    Optimizer,
+    EpochState, GradientMethod, Grouping, Learner, LearningOptions, LearningReport, LossGradient,
+    Observation, Optimizer,
 };
 pub use material::{LameField, LameParameters};
 pub use object::{ElasticObject, ObjectOptions};

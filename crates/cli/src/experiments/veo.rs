@@ -5,8 +5,9 @@
 //!   then a homogeneous fit (the baseline), the main fit from it, and Table
 //!   4.1 on the test frames for the rest shape, the homogeneous fit and the
 //!   learned field. Writes `homogeneous.ply` and `learned.ply` (μ, λ, E,
-//!   volume and flags per point); records the training loss per epoch
-//!   (`homogeneous_loss`, then `loss`, step = epoch).
+//!   volume and flags per point); records the training loss after every
+//!   epoch (`homogeneous_loss`, then `loss`, step = epoch). Ctrl-c stops
+//!   the fit under way after its epoch and writes what was learned.
 //! - `task = "simulate"`: the object under loads and obstacles ramped over
 //!   `simulate.steps` quasistatic steps, each warm-started from the last;
 //!   records the point cloud and the Newton iterations per step; writes
@@ -19,6 +20,7 @@
 //! soft band, 2 stiff band); the bar also gets `ground_truth.ply`, the true
 //! field in the format of `learned.ply`.
 
+use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -62,7 +64,7 @@ pub fn run(
     interrupt: &Interrupt,
 ) -> Result<Solved> {
     match scene.task {
-        Task::Learn => learn(scene, out, recording),
+        Task::Learn => learn(scene, out, recording, interrupt),
         Task::Simulate => simulate(scene, out, recording, interrupt),
     }
 }
@@ -382,14 +384,43 @@ fn table_json(t: &Table41) -> Value {
     })
 }
 
-/// Logs a fit's loss history as `name`, one step per epoch.
-fn record_losses(recording: &mut Recording, name: &str, report: &LearningReport) -> Result<()> {
-    for (epoch, &loss) in report.loss_history.iter().enumerate() {
-        let recorder = recording.recorder();
-        recorder.set_time(epoch as u64, epoch as f64)?;
-        recorder.log_scalars(&[(name, loss)])?;
+/// Runs one fit of `learner`, logging its loss as `name` after every epoch
+/// (step = epoch, flushed at once, so a killed run keeps the epochs done),
+/// advancing `progress` to `done + epoch`, and stopping after the current
+/// epoch at ctrl-c (the report then has `stopped_early`).
+#[allow(clippy::too_many_arguments)]
+fn fit(
+    learner: &Learner<'_>,
+    initial: &LameField,
+    options: &LearningOptions,
+    name: &str,
+    recording: &mut Recording,
+    progress: &Progress,
+    done: u64,
+    interrupt: &Interrupt,
+) -> Result<LearningReport> {
+    let mut failed = None;
+    let report = learner.learn_with(initial, options, |state| {
+        let logged = (|| -> Result<()> {
+            let recorder = recording.recorder();
+            recorder.set_time(state.epoch as u64, state.epoch as f64)?;
+            recorder.log_scalars(&[(name, state.loss)])?;
+            recording.flush(true)
+        })();
+        progress.step(0.0, done + state.epoch as u64);
+        match logged {
+            Err(e) => {
+                failed = Some(e);
+                ControlFlow::Break(())
+            }
+            Ok(()) if interrupt.is_set() => ControlFlow::Break(()),
+            Ok(()) => ControlFlow::Continue(()),
+        }
+    })?;
+    match failed {
+        Some(e) => Err(e),
+        None => Ok(report),
     }
-    recording.flush(true)
 }
 
 fn fit_json(report: &LearningReport) -> Value {
@@ -401,6 +432,7 @@ fn fit_json(report: &LearningReport) -> Value {
         "loss_first": first,
         "loss_last": last,
         "loss_history": report.loss_history,
+        "stopped_early": report.stopped_early,
     })
 }
 
@@ -421,8 +453,15 @@ fn median_relative_error(
     Some(e[e.len() / 2])
 }
 
-/// `task = "learn"`.
-fn learn(scene: &VeoScene, out: &Path, recording: &mut Recording) -> Result<Solved> {
+/// `task = "learn"`. At ctrl-c the current fit stops after its epoch, a
+/// homogeneous fit's field stands in for the main fit's, the fields are
+/// written and Table 4.1 is skipped.
+fn learn(
+    scene: &VeoScene,
+    out: &Path,
+    recording: &mut Recording,
+    interrupt: &Interrupt,
+) -> Result<Solved> {
     let (dir, generated) = match (&scene.data, &scene.bar) {
         (Some(dir), _) => (dir.clone(), None),
         (None, Some(spec)) => {
@@ -482,27 +521,32 @@ fn learn(scene: &VeoScene, out: &Path, recording: &mut Recording) -> Result<Solv
         ..LearningOptions::default()
     };
 
-    // The learning phases: homogeneous fit, main fit.
-    let progress = Progress::new(2);
+    // The learning phases: homogeneous fit, main fit; one progress step
+    // per epoch.
+    let progress = Progress::new((l.homogeneous_epochs + l.epochs) as u64);
     let homogeneous = if l.homogeneous_epochs > 0 {
-        let r = learner
-            .learn(
-                &initial,
-                &LearningOptions {
-                    epochs: l.homogeneous_epochs,
-                    learning_rate: l.homogeneous_learning_rate,
-                    learning_rate_decay: l.homogeneous_learning_rate_decay,
-                    grouping: Grouping::Homogeneous,
-                    ..base.clone()
-                },
-            )
-            .context("homogeneous fit")?;
-        record_losses(recording, "homogeneous_loss", &r)?;
+        let options = LearningOptions {
+            epochs: l.homogeneous_epochs,
+            learning_rate: l.homogeneous_learning_rate,
+            learning_rate_decay: l.homogeneous_learning_rate_decay,
+            grouping: Grouping::Homogeneous,
+            ..base.clone()
+        };
+        let r = fit(
+            &learner,
+            &initial,
+            &options,
+            "homogeneous_loss",
+            recording,
+            &progress,
+            0,
+            interrupt,
+        )
+        .context("homogeneous fit")?;
         Some(r)
     } else {
         None
     };
-    progress.step(0.0, 1);
     let start = homogeneous.as_ref().map_or(&initial, |r| &r.lame);
     let grouping = match l.grouping {
         GroupingSpec::PerPoint => Grouping::PerPoint,
@@ -531,26 +575,37 @@ fn learn(scene: &VeoScene, out: &Path, recording: &mut Recording) -> Result<Solv
             Grouping::Labels(labels)
         }
     };
-    let learned = learner
-        .learn(
+    let learned = if interrupt.is_set() {
+        None
+    } else {
+        let options = LearningOptions {
+            epochs: l.epochs,
+            learning_rate: l.learning_rate,
+            learning_rate_decay: l.learning_rate_decay,
+            smoothness: l.smoothness,
+            grouping,
+            ..base
+        };
+        let r = fit(
+            &learner,
             start,
-            &LearningOptions {
-                epochs: l.epochs,
-                learning_rate: l.learning_rate,
-                learning_rate_decay: l.learning_rate_decay,
-                smoothness: l.smoothness,
-                grouping,
-                ..base
-            },
+            &options,
+            "loss",
+            recording,
+            &progress,
+            l.homogeneous_epochs as u64,
+            interrupt,
         )
         .context("learning the Lamé field")?;
-    record_losses(recording, "loss", &learned)?;
-    progress.step(0.0, 2);
+        Some(r)
+    };
     progress.finish();
+    let interrupted = interrupt.is_set();
+    let learned_field = learned.as_ref().map_or(start, |r| &r.lame);
 
     write_cloud(
         &out.join(LEARNED_FILE),
-        &sim.object().to_point_cloud(&learned.lame)?,
+        &sim.object().to_point_cloud(learned_field)?,
     )?;
     if let Some(h) = &homogeneous {
         write_cloud(
@@ -559,7 +614,7 @@ fn learn(scene: &VeoScene, out: &Path, recording: &mut Recording) -> Result<Solv
         )?;
     }
 
-    let table = if sequence.test.is_empty() {
+    let table = if sequence.test.is_empty() || interrupted {
         Value::Null
     } else {
         let observed: Vec<_> = sequence
@@ -574,7 +629,7 @@ fn learn(scene: &VeoScene, out: &Path, recording: &mut Recording) -> Result<Solv
             .collect();
         let mut t = json!({
             "rest": table_json(&table_4_1(&rest, &observed, &surface)?),
-            "learned": table_json(&evaluate(&sim, &learned.lame, &sequence, &surface)?),
+            "learned": table_json(&evaluate(&sim, learned_field, &sequence, &surface)?),
         });
         if let Some(h) = &homogeneous {
             t["homogeneous"] = table_json(&evaluate(&sim, &h.lame, &sequence, &surface)?);
@@ -591,7 +646,7 @@ fn learn(scene: &VeoScene, out: &Path, recording: &mut Recording) -> Result<Solv
             "train": sequence.train.len(),
             "test": sequence.test.len(),
         },
-        "learning": fit_json(&learned),
+        "learning": learned.as_ref().map_or(Value::Null, fit_json),
         "table_4_1": table,
     });
     if let Some(g) = generated {
@@ -608,7 +663,7 @@ fn learn(scene: &VeoScene, out: &Path, recording: &mut Recording) -> Result<Solv
         let truth = read_cloud(&truth_file)?;
         match truth.attribute("young") {
             Some(true_young) if true_young.len() == n => {
-                let young = learned.lame.young_moduli();
+                let young = learned_field.young_moduli();
                 let segment = |i: usize| segments.as_ref().map_or(0.0, |s| s[i]);
                 let mut errors = json!({
                     "all": median_relative_error(&young, true_young, |_| true),
@@ -631,7 +686,7 @@ fn learn(scene: &VeoScene, out: &Path, recording: &mut Recording) -> Result<Solv
     }
     Ok(Solved {
         result,
-        interrupted: false,
+        interrupted,
     })
 }
 

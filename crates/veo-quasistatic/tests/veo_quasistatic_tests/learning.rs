@@ -356,3 +356,85 @@ fn adjoint_gradient_at_the_default_tolerance_matches_a_tight_solve() {
     );
     assert!((loss - tight_loss).abs() < 1e-6 * tight_loss);
 }
+
+/// Per frame, one vector per point.
+type Frames = Vec<Vec<Vector3<f64>>>;
+
+/// A small block with a homogeneous truth E = 1.9, ν = 0.3: the simulator,
+/// the frame forces and the observed equilibria.
+fn small_homogeneous_problem(seed: u64) -> (Simulator, Frames, Frames) {
+    let sim = Simulator::try_new(clamped_block(4, 3, 3, seed), tight()).unwrap();
+    let n = sim.object().len();
+    let truth = veo_quasistatic::LameParameters::from_young_poisson(1.9, 0.3).unwrap();
+    let forces = frame_forces(&sim);
+    let observed = observe(&sim, &field(n, |_| (truth.mu, truth.lambda)), &forces);
+    (sim, forces, observed)
+}
+
+#[test]
+fn epoch_observer_sees_every_epoch_with_falling_loss() {
+    let (sim, forces, observed) = small_homogeneous_problem(17);
+    let n = sim.object().len();
+    let learner = Learner::try_new(&sim, &observations(&forces, &observed)).unwrap();
+    let start = veo_quasistatic::LameParameters::from_young_poisson(1.0, 0.3).unwrap();
+    let options = LearningOptions {
+        epochs: 6,
+        grouping: Grouping::Homogeneous,
+        optimizer: veo_quasistatic::Optimizer::lbfgs(),
+        ..LearningOptions::default()
+    };
+    let mut seen = Vec::new();
+    let report = learner
+        .learn_with(&field(n, |_| (start.mu, start.lambda)), &options, |s| {
+            seen.push((s.epoch, s.loss, s.lame.get(0)));
+            std::ops::ControlFlow::Continue(())
+        })
+        .unwrap();
+    assert!(!report.stopped_early);
+    assert_eq!(report.epochs, 6);
+    let epochs: Vec<usize> = seen.iter().map(|s| s.0).collect();
+    assert_eq!(epochs, (0..=report.epochs).collect::<Vec<_>>());
+    let losses: Vec<f64> = seen.iter().map(|s| s.1).collect();
+    assert_eq!(losses, report.loss_history);
+    // Every accepted L-BFGS step lowers the loss.
+    assert!(losses.windows(2).all(|w| w[1] < w[0]), "{losses:?}");
+    assert!(losses[6] < 1e-2 * losses[0], "{losses:?}");
+    assert_eq!(seen[6].2, report.lame.get(0));
+}
+
+#[test]
+fn epoch_observer_stops_the_run_after_k_epochs() {
+    let (sim, forces, observed) = small_homogeneous_problem(18);
+    let n = sim.object().len();
+    let learner = Learner::try_new(&sim, &observations(&forces, &observed)).unwrap();
+    let start = veo_quasistatic::LameParameters::from_young_poisson(1.0, 0.3).unwrap();
+    let options = LearningOptions {
+        epochs: 50,
+        grouping: Grouping::Homogeneous,
+        ..LearningOptions::default()
+    };
+    let k = 3;
+    let mut seen = Vec::new();
+    let report = learner
+        .learn_with(&field(n, |_| (start.mu, start.lambda)), &options, |s| {
+            seen.push((s.loss, s.lame.clone()));
+            if s.epoch == k {
+                std::ops::ControlFlow::Break(())
+            } else {
+                std::ops::ControlFlow::Continue(())
+            }
+        })
+        .unwrap();
+    assert!(report.stopped_early);
+    assert_eq!(report.epochs, k);
+    // The initial loss and one per epoch done.
+    assert_eq!(report.loss_history.len(), k + 1);
+    assert_eq!(seen.len(), k + 1);
+    let (last_loss, last_field) = seen.last().unwrap();
+    assert_eq!(*last_loss, *report.loss_history.last().unwrap());
+    assert_eq!(*last_field, report.lame);
+    assert!(
+        report.lame.get(0).young() > start.young(),
+        "moved towards the truth"
+    );
+}
