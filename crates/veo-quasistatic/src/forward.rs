@@ -331,50 +331,7 @@ impl Simulator {
     /// # Errors
     /// [`VeoError::InvalidParameter`] for unusable options.
     pub fn try_new(object: ElasticObject, options: ForwardOptions) -> Result<Self> {
-        let checks = [
-            ("density", options.density, options.density >= 0.0),
-            ("attraction", options.attraction, options.attraction >= 0.0),
-            (
-                "projection_floor",
-                options.projection_floor,
-                options.projection_floor > 0.0,
-            ),
-            (
-                "relative_tolerance",
-                options.relative_tolerance,
-                options.relative_tolerance >= 0.0,
-            ),
-            (
-                "absolute_tolerance",
-                options.absolute_tolerance,
-                options.absolute_tolerance > 0.0,
-            ),
-        ];
-        for (name, value, ok) in checks {
-            if !(ok && value.is_finite()) {
-                return Err(VeoError::InvalidParameter {
-                    name,
-                    value,
-                    reason: "must be finite and non-negative (floor and absolute tolerance > 0)",
-                });
-            }
-        }
-        for c in &options.contacts {
-            if !(c.stiffness.is_finite() && c.stiffness >= 0.0) {
-                return Err(VeoError::InvalidParameter {
-                    name: "contact stiffness",
-                    value: c.stiffness,
-                    reason: "must be finite and ≥ 0",
-                });
-            }
-        }
-        if !options.gravity.iter().all(|g| g.is_finite()) {
-            return Err(VeoError::InvalidParameter {
-                name: "gravity",
-                value: options.gravity.norm(),
-                reason: "must be finite",
-            });
-        }
+        check_options(&options)?;
         let n = object.len();
         let loads = ResolvedLoads {
             forces: vec![Vector3::zeros(); n],
@@ -410,6 +367,32 @@ impl Simulator {
     /// The Hessian pattern (fixed points removed).
     pub fn pattern(&self) -> &HessianPattern {
         &self.pattern
+    }
+
+    /// Replaces the gravitational acceleration (e.g. ramped over quasistatic
+    /// steps). The Hessian pattern and the pooled symbolic factorisations are
+    /// kept: gravity only changes the point forces.
+    ///
+    /// # Errors
+    /// [`VeoError::InvalidParameter`] for a non-finite vector.
+    pub fn set_gravity(&mut self, gravity: Vector3<f64>) -> Result<()> {
+        check_gravity(&gravity)?;
+        self.options.gravity = gravity;
+        Ok(())
+    }
+
+    /// Replaces the obstacles (e.g. moved to their pose of the next step).
+    /// The Hessian pattern and the pooled symbolic factorisations are kept:
+    /// contact terms live in the per-point 3×3 blocks, which are in the
+    /// pattern whatever the obstacles. Applied forces and attraction
+    /// targets are per solve ([`Loads`]).
+    ///
+    /// # Errors
+    /// [`VeoError::InvalidParameter`] for a negative or non-finite stiffness.
+    pub fn set_contacts(&mut self, contacts: Vec<Contact>) -> Result<()> {
+        check_contacts(&contacts)?;
+        self.options.contacts = contacts;
+        Ok(())
     }
 
     /// Validates the loads of frame `frame` and resolves them per point.
@@ -673,6 +656,66 @@ impl Objective for FrameObjective<'_, '_> {
             geom_common::assembly::PsdProjection::None,
             values,
         );
+    }
+}
+
+/// Validates [`ForwardOptions`] for [`Simulator::try_new`].
+fn check_options(options: &ForwardOptions) -> Result<()> {
+    let checks = [
+        ("density", options.density, options.density >= 0.0),
+        ("attraction", options.attraction, options.attraction >= 0.0),
+        (
+            "projection_floor",
+            options.projection_floor,
+            options.projection_floor > 0.0,
+        ),
+        (
+            "relative_tolerance",
+            options.relative_tolerance,
+            options.relative_tolerance >= 0.0,
+        ),
+        (
+            "absolute_tolerance",
+            options.absolute_tolerance,
+            options.absolute_tolerance > 0.0,
+        ),
+    ];
+    for (name, value, ok) in checks {
+        if !(ok && value.is_finite()) {
+            return Err(VeoError::InvalidParameter {
+                name,
+                value,
+                reason: "must be finite and non-negative (floor and absolute tolerance > 0)",
+            });
+        }
+    }
+    check_contacts(&options.contacts)?;
+    check_gravity(&options.gravity)?;
+    Ok(())
+}
+
+fn check_contacts(contacts: &[Contact]) -> Result<()> {
+    for c in contacts {
+        if !(c.stiffness.is_finite() && c.stiffness >= 0.0) {
+            return Err(VeoError::InvalidParameter {
+                name: "contact stiffness",
+                value: c.stiffness,
+                reason: "must be finite and ≥ 0",
+            });
+        }
+    }
+    Ok(())
+}
+
+fn check_gravity(gravity: &Vector3<f64>) -> Result<()> {
+    if gravity.iter().all(|g| g.is_finite()) {
+        Ok(())
+    } else {
+        Err(VeoError::InvalidParameter {
+            name: "gravity",
+            value: gravity.norm(),
+            reason: "must be finite",
+        })
     }
 }
 

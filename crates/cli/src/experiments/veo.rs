@@ -760,6 +760,9 @@ fn simulate(
     let mut interrupted = false;
     let clock = Instant::now();
     let progress = Progress::new(s.steps as u64);
+    // One simulator for all steps (its Hessian pattern and symbolic
+    // factorisations reused); gravity and obstacles move with the ramp.
+    let mut sim = Simulator::try_new(object, forward_options(scene))?;
     for step in 1..=s.steps {
         let fraction = step as f64 / s.steps as f64;
         let contacts: Vec<Contact> = obstacles
@@ -770,12 +773,8 @@ fn simulate(
                 stiffness: c.stiffness,
             })
             .collect();
-        let options = ForwardOptions {
-            gravity: Vector3::from(s.gravity) * fraction,
-            contacts,
-            ..forward_options(scene)
-        };
-        let sim = Simulator::try_new(object.clone(), options)?;
+        sim.set_contacts(contacts)?;
+        sim.set_gravity(Vector3::from(s.gravity) * fraction)?;
         let mut forces = vec![Vector3::zeros(); n];
         for stream in &streams {
             let scaled = AirStream {
@@ -789,7 +788,7 @@ fn simulate(
                 *f += g;
             }
         }
-        let targets = attached_targets(&object, Vector3::from(s.attached_travel) * fraction);
+        let targets = attached_targets(sim.object(), Vector3::from(s.attached_travel) * fraction);
         let report = sim
             .solve(
                 &lame,

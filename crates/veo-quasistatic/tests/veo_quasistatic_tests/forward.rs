@@ -228,3 +228,71 @@ fn a_pushed_bar_rests_on_an_obstacle_plane() {
         "blocked tip at {z_blocked}"
     );
 }
+
+#[test]
+fn one_simulator_with_moving_obstacles_and_ramped_gravity_matches_rebuilding_it() {
+    use geom_common::sdf::Obstacle;
+    use veo_quasistatic::Contact;
+    let object = clamped_block(6, 3, 3, 21);
+    let lame = object.lame().clone();
+    let forces = vec![Vector3::zeros(); object.len()];
+    let loads = Loads {
+        forces: &forces,
+        targets: &[],
+    };
+    // A sphere pressed down into the top of the free end, gravity along −z
+    // ramped up, over four quasistatic steps.
+    let sphere = Obstacle::sphere(Vector3::new(4.5, 1.0, 3.1), 1.0).unwrap();
+    let options_at = |fraction: f64| ForwardOptions {
+        gravity: Vector3::new(0.0, 0.0, -0.5) * fraction,
+        density: 1.0,
+        contacts: vec![Contact {
+            obstacle: sphere.translated(Vector3::new(0.0, 0.0, -0.6) * fraction),
+            stiffness: 1e3,
+        }],
+        ..tight()
+    };
+    let steps = 4;
+    let mut reused = Simulator::try_new(object.clone(), options_at(0.0)).unwrap();
+    let (mut y_reused, mut y_rebuilt) = (
+        object.rest_positions().to_vec(),
+        object.rest_positions().to_vec(),
+    );
+    let mut moved = 0.0f64;
+    for step in 1..=steps {
+        let fraction = step as f64 / steps as f64;
+        let options = options_at(fraction);
+        reused.set_gravity(options.gravity).unwrap();
+        reused.set_contacts(options.contacts.clone()).unwrap();
+        reused.solve(&lame, &loads, step, &mut y_reused).unwrap();
+        let rebuilt = Simulator::try_new(object.clone(), options).unwrap();
+        rebuilt.solve(&lame, &loads, step, &mut y_rebuilt).unwrap();
+        let difference = y_reused
+            .iter()
+            .zip(&y_rebuilt)
+            .map(|(a, b)| (a - b).norm())
+            .fold(0.0, f64::max);
+        moved = y_reused
+            .iter()
+            .zip(object.rest_positions())
+            .map(|(a, b)| (a - b).norm())
+            .fold(moved, f64::max);
+        // Same equations, same warm starts: equal to round-off.
+        assert!(difference < 1e-12, "step {step}: differ by {difference:e}");
+    }
+    assert!(moved > 0.1, "vacuous: the loads moved the block by {moved}");
+    // The setters validate like the constructor.
+    assert!(
+        reused
+            .set_gravity(Vector3::new(f64::NAN, 0.0, 0.0))
+            .is_err()
+    );
+    assert!(
+        reused
+            .set_contacts(vec![Contact {
+                obstacle: sphere,
+                stiffness: -1.0,
+            }])
+            .is_err()
+    );
+}
