@@ -441,3 +441,54 @@ fn ctrl_c_stops_learning_after_an_epoch_and_writes_the_field() {
     assert!(report["result"]["table_4_1"].is_null());
     assert_eq!(positions(&run.join("learned.ply")).len(), 24);
 }
+
+#[test]
+fn error_causes_are_printed_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = generate(dir.path());
+    let run = dir.path().join("run");
+    let learn = || {
+        dreb(&[
+            "veo",
+            "learn",
+            "--data",
+            path(&data),
+            "--out",
+            path(&run),
+            "--force",
+            "--record",
+            "none",
+        ])
+    };
+    let once = |out: &Output, cause: &str| {
+        out.expect_code(1);
+        assert_eq!(
+            out.stderr.matches(cause).count(),
+            1,
+            "`{cause}` in:\n{}",
+            out.stderr
+        );
+    };
+    // A forward solve that fails (VeoError::ForwardFailed).
+    let failed = dreb(&[
+        "run",
+        path(&test_scene("veo_bar_tiny.toml")),
+        "--out",
+        path(&dir.path().join("failed")),
+        "--record",
+        "none",
+        "--set",
+        "forward.max_iterations=1",
+    ]);
+    once(&failed, "forward solve of frame 0 failed");
+    once(&failed, "Newton did not converge in 1 iterations");
+    // A malformed manifest (DataError::Manifest).
+    let manifest = data.join("sequence.json");
+    let original = std::fs::read(&manifest).unwrap();
+    std::fs::write(&manifest, "{").unwrap();
+    once(&learn(), "EOF while parsing");
+    std::fs::write(&manifest, original).unwrap();
+    // A missing frame file (DataError::FrameFile around an I/O error).
+    std::fs::remove_file(data.join("frame_0001.ply")).unwrap();
+    once(&learn(), "No such file or directory");
+}

@@ -162,31 +162,31 @@ pub enum DataError {
         missing: String,
     },
     /// Reading or writing a file failed at the operating-system level.
-    #[error("{}: {source}", path.display())]
+    #[error("{}: {cause}", path.display())]
     Io {
         /// The file.
         path: PathBuf,
         /// The underlying error.
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// The sequence manifest is not valid JSON of the expected shape.
-    #[error("{}: {source}", path.display())]
+    #[error("{}: {cause}", path.display())]
     Manifest {
         /// The manifest file.
         path: PathBuf,
         /// The parse error.
-        source: serde_json::Error,
+        cause: serde_json::Error,
     },
     /// An error of the shared geometry crate (neighbourhood queries).
     #[error(transparent)]
     Geom(#[from] geom_common::Error),
-    /// A frame file could not be read or written (`source` names the file).
-    #[error("frame {frame}: {source}")]
+    /// A frame file could not be read or written (`cause` names the file).
+    #[error("frame {frame}: {cause}")]
     FrameFile {
         /// Frame index.
         frame: usize,
         /// The PLY error.
-        source: geom_common::Error,
+        cause: geom_common::Error,
     },
 }
 
@@ -310,7 +310,7 @@ impl Frame {
         let path = path.as_ref();
         let n = self.positions.len();
         self.validate(frame, n)?;
-        let file_error = |source| DataError::FrameFile { frame, source };
+        let file_error = |cause| DataError::FrameFile { frame, cause };
         let mut cloud = PointCloud::try_new(self.positions.clone()).map_err(file_error)?;
         let component = |v: &[Vector3<f64>], c: usize| v.iter().map(|f| f[c]).collect::<Vec<_>>();
         for (c, name) in ["fx", "fy", "fz"].into_iter().enumerate() {
@@ -355,7 +355,10 @@ fn non_finite_or(frame: usize, source: geom_common::Error) -> DataError {
             value: *position,
         };
     }
-    DataError::FrameFile { frame, source }
+    DataError::FrameFile {
+        frame,
+        cause: source,
+    }
 }
 
 /// The sequence manifest `sequence.json`.
@@ -393,12 +396,12 @@ impl Sequence {
     pub fn read(dir: impl AsRef<Path>, reference: &[Vector3<f64>]) -> DataResult<Self> {
         let dir = dir.as_ref();
         let path = dir.join("sequence.json");
-        let text = std::fs::read_to_string(&path).map_err(|source| DataError::Io {
+        let text = std::fs::read_to_string(&path).map_err(|cause| DataError::Io {
             path: path.clone(),
-            source,
+            cause,
         })?;
         let manifest: Manifest =
-            serde_json::from_str(&text).map_err(|source| DataError::Manifest { path, source })?;
+            serde_json::from_str(&text).map_err(|cause| DataError::Manifest { path, cause })?;
         let frames = manifest
             .frames
             .iter()
@@ -423,9 +426,9 @@ impl Sequence {
     pub fn write(&self, dir: impl AsRef<Path>) -> DataResult<()> {
         let dir = dir.as_ref();
         check_split(&self.train, &self.test, self.frames.len())?;
-        std::fs::create_dir_all(dir).map_err(|source| DataError::Io {
+        std::fs::create_dir_all(dir).map_err(|cause| DataError::Io {
             path: dir.to_path_buf(),
-            source,
+            cause,
         })?;
         let mut names = Vec::with_capacity(self.frames.len());
         for (t, frame) in self.frames.iter().enumerate() {
@@ -440,7 +443,7 @@ impl Sequence {
         };
         let path = dir.join("sequence.json");
         let text = serde_json::to_string_pretty(&manifest).expect("paths and indices serialise");
-        std::fs::write(&path, text + "\n").map_err(|source| DataError::Io { path, source })
+        std::fs::write(&path, text + "\n").map_err(|cause| DataError::Io { path, cause })
     }
 }
 

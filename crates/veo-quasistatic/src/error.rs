@@ -4,7 +4,9 @@
 pub type Result<T, E = VeoError> = std::result::Result<T, E>;
 
 /// Errors of the virtual-elastic-object solver; each names the point and,
-/// where one is involved, the frame.
+/// where one is involved, the frame. A wrapped `cause` is part of the
+/// message and not returned by `source()`, so that an error chain
+/// (`anyhow`'s `{:#}`) prints it once.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum VeoError {
@@ -77,23 +79,21 @@ pub enum VeoError {
         what: &'static str,
     },
     /// The forward (equilibrium) solve of a frame failed.
-    #[error("forward solve of frame {frame} failed: {source}")]
+    #[error("forward solve of frame {frame} failed: {cause}")]
     ForwardFailed {
         /// Frame index.
         frame: usize,
         /// The Newton failure.
-        #[source]
-        source: geom_common::Error,
+        cause: geom_common::Error,
     },
     /// The equilibrium Hessian of a frame could not be factored for the
     /// adjoint solve.
-    #[error("adjoint solve of frame {frame} failed: {source}")]
+    #[error("adjoint solve of frame {frame} failed: {cause}")]
     AdjointFailed {
         /// Frame index.
         frame: usize,
         /// The factorisation failure.
-        #[source]
-        source: geom_common::Error,
+        cause: geom_common::Error,
     },
     /// A learning run has no training frames.
     #[error("no training frames")]

@@ -576,7 +576,7 @@ impl Simulator {
             .newton
             .minimize(&mut objective, &mut ws.x, &newton_options);
         unflatten(&ws.x, positions);
-        let report = outcome.map_err(|source| VeoError::ForwardFailed { frame, source })?;
+        let report = outcome.map_err(|cause| VeoError::ForwardFailed { frame, cause })?;
         let step_lengths = report.history.iter().map(|r| r.step_length).collect();
         let forward = ForwardReport {
             iterations: report.iterations,

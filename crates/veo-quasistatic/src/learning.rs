@@ -547,7 +547,7 @@ impl<'s> Learner<'s> {
             );
             ws.cholesky
                 .factor(&ws.values)
-                .map_err(|source| VeoError::AdjointFailed { frame, source })?;
+                .map_err(|cause| VeoError::AdjointFailed { frame, cause })?;
             ws.cholesky.solve_in_place(&mut a);
             let a = self.scatter_positions(&a);
             let mut y_prev = vec![Vector3::zeros(); n];
@@ -597,8 +597,8 @@ impl<'s> Learner<'s> {
             );
             match ws.cholesky.factor(&ws.values) {
                 Ok(()) => return Ok(projected),
-                Err(source) if projected => {
-                    return Err(VeoError::AdjointFailed { frame, source });
+                Err(cause) if projected => {
+                    return Err(VeoError::AdjointFailed { frame, cause });
                 }
                 Err(_) => {}
             }

@@ -230,8 +230,12 @@ fn manifest_errors_name_the_file() {
     let err = Sequence::read(dir.path(), &reference(3)).unwrap_err();
     assert!(matches!(err, DataError::Manifest { .. }), "{err:?}");
     assert!(err.to_string().contains("sequence.json") && err.to_string().contains("fps"));
+    // Causes are part of the message, not repeated by `source()` (an error
+    // chain would print them twice).
+    assert!(std::error::Error::source(&err).is_none());
     let err = Sequence::read(dir.path().join("absent"), &reference(3)).unwrap_err();
     assert!(matches!(err, DataError::Io { .. }), "{err:?}");
+    assert!(std::error::Error::source(&err).is_none());
 }
 
 #[test]

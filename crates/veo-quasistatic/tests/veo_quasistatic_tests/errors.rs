@@ -276,11 +276,18 @@ fn a_forward_solve_that_does_not_converge_names_its_frame() {
             err,
             VeoError::ForwardFailed {
                 frame: 7,
-                source: GeomError::NotConverged { .. }
+                cause: GeomError::NotConverged { .. }
             }
         ),
         "{err}"
     );
+    // The cause is in the message, not repeated as a source (an error
+    // chain would print it twice).
+    let VeoError::ForwardFailed { cause, .. } = &err else {
+        unreachable!()
+    };
+    assert!(err.to_string().ends_with(&cause.to_string()), "{err}");
+    assert!(std::error::Error::source(&err).is_none());
 }
 
 #[test]
