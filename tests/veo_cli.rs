@@ -86,8 +86,7 @@ fn positions(file: &Path) -> Vec<[f64; 3]> {
     rows.iter().map(|r| [r[x], r[y], r[z]]).collect()
 }
 
-/// A binary PLY point cloud with only x y z (the PLY reader takes NaN in
-/// binary files only).
+/// A binary PLY point cloud with only x y z.
 fn write_ply(file: &Path, points: &[[f64; 3]]) {
     let mut bytes = format!(
         "ply\nformat binary_little_endian 1.0\nelement vertex {}\nproperty double x\n\
@@ -491,4 +490,54 @@ fn error_causes_are_printed_once() {
     // A missing frame file (DataError::FrameFile around an I/O error).
     std::fs::remove_file(data.join("frame_0001.ply")).unwrap();
     once(&learn(), "No such file or directory");
+}
+
+/// An ASCII PLY point cloud with only x y z, each value as written.
+fn write_ascii_ply(file: &Path, points: &[[&str; 3]]) {
+    let mut text = format!(
+        "ply\nformat ascii 1.0\nelement vertex {}\nproperty double x\n\
+         property double y\nproperty double z\nend_header\n",
+        points.len()
+    );
+    for p in points {
+        text += &(p.join(" ") + "\n");
+    }
+    std::fs::write(file, text).unwrap();
+}
+
+#[test]
+fn ascii_nan_points_are_named_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = generate(dir.path());
+    let run = dir.path().join("run");
+    let learn = || {
+        dreb(&[
+            "veo",
+            "learn",
+            "--data",
+            path(&data),
+            "--out",
+            path(&run),
+            "--force",
+            "--record",
+            "none",
+        ])
+    };
+    let mut points = vec![["0", "0", "0"]; 24];
+    points[5] = ["0", "nan", "0"];
+    // A frame: the frame, its file and the point.
+    let frame = data.join("frame_0001.ply");
+    let original = std::fs::read(&frame).unwrap();
+    write_ascii_ply(&frame, &points);
+    expect_error(
+        &learn(),
+        &["frame 1", "frame_0001.ply", "point 5", "not finite"],
+    );
+    std::fs::write(&frame, original).unwrap();
+    // The reference cloud: the file and the point.
+    write_ascii_ply(&data.join("reference.ply"), &points);
+    expect_error(
+        &learn(),
+        &["reference.ply", "vertex 5", "non-finite coordinate"],
+    );
 }

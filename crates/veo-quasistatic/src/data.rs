@@ -53,10 +53,15 @@ pub enum DataError {
         expected: usize,
     },
     /// A position, force or target has a NaN or infinite coordinate.
-    #[error("frame {frame}: {what} of point {point} is not finite: {value:?}")]
+    #[error(
+        "frame {frame}{}: {what} of point {point} is not finite: {value:?}",
+        in_file(file.as_deref())
+    )]
     NonFinite {
         /// Frame index.
         frame: usize,
+        /// The frame file, when the frame was read from one.
+        file: Option<PathBuf>,
         /// Point index.
         point: usize,
         /// `position`, `force` or `target`.
@@ -225,6 +230,7 @@ impl Frame {
         }
         let non_finite = |what, point: usize, v: &Vector3<f64>| DataError::NonFinite {
             frame,
+            file: None,
             point,
             what,
             value: [v.x, v.y, v.z],
@@ -265,7 +271,7 @@ impl Frame {
     /// and [`Frame::validate`] compare it with P₀.
     pub fn read_ply(path: impl AsRef<Path>, frame: usize) -> DataResult<Self> {
         let path = path.as_ref();
-        let cloud = read_point_cloud_ply(path).map_err(|source| non_finite_or(frame, source))?;
+        let cloud = read_point_cloud_ply(path).map_err(|e| frame_read_error(path, frame, e))?;
         let n = cloud.len();
         let group = |names: &[&str]| -> DataResult<Option<Vec<&[f64]>>> {
             let found: Vec<Option<&[f64]>> = names.iter().map(|k| cloud.attribute(k)).collect();
@@ -338,27 +344,169 @@ impl Frame {
     }
 }
 
-/// A NaN position reported by the PLY reader becomes [`DataError::NonFinite`]
-/// with the frame; any other error is wrapped in [`DataError::FrameFile`].
-fn non_finite_or(frame: usize, source: geom_common::Error) -> DataError {
+/// ` (FILE)` after the frame number of an error, if there is a file.
+fn in_file(file: Option<&Path>) -> String {
+    file.map_or_else(String::new, |f| format!(" ({})", f.display()))
+}
+
+/// The error of reading frame file `path`: a NaN or infinite position,
+/// force or target (reported by the binary reader, or found by
+/// [`lenient_ascii_vertices`] where the ASCII parser rejects `nan`) becomes
+/// [`DataError::NonFinite`] with the frame, file and point; any other error
+/// is wrapped in [`DataError::FrameFile`].
+fn frame_read_error(path: &Path, frame: usize, error: geom_common::Error) -> DataError {
+    let non_finite = |what, point, value| DataError::NonFinite {
+        frame,
+        file: Some(path.to_path_buf()),
+        point,
+        what,
+        value,
+    };
+    if let Some((vertex, position)) = non_finite_coordinate(&error) {
+        return non_finite("position", vertex, position);
+    }
+    if let Some((names, rows)) = lenient_ascii_vertices(path) {
+        for (what, group) in [
+            ("position", ["x", "y", "z"]),
+            ("force", ["fx", "fy", "fz"]),
+            ("target", ["tx", "ty", "tz"]),
+        ] {
+            let mut values = group_values(&names, &rows, group).unwrap_or_default();
+            if what == "target" {
+                // Targets count on attached points only.
+                let attached = names.iter().position(|n| n == "attached");
+                for (v, row) in values.iter_mut().zip(&rows) {
+                    if attached.is_none_or(|a| row[a] == 0.0) {
+                        *v = [0.0; 3];
+                    }
+                }
+            }
+            if let Some((point, value)) = first_non_finite(&values) {
+                return non_finite(what, point, value);
+            }
+        }
+    }
+    DataError::FrameFile {
+        frame,
+        cause: error,
+    }
+}
+
+/// The vertex and coordinates of a NaN position reported by the PLY reader.
+fn non_finite_coordinate(error: &geom_common::Error) -> Option<(usize, [f64; 3])> {
     use geom_common::{Error, MeshProblem};
-    if let Error::InvalidMeshFile { source: inner, .. } = &source
+    if let Error::InvalidMeshFile { source: inner, .. } = error
         && let Error::InvalidMesh {
             problem: MeshProblem::NonFiniteCoordinate { vertex, position },
             ..
         } = inner.as_ref()
     {
-        return DataError::NonFinite {
-            frame,
-            point: *vertex,
-            what: "position",
-            value: *position,
+        return Some((*vertex, *position));
+    }
+    None
+}
+
+/// Reads a PLY point cloud ([`read_point_cloud_ply`]) and reports a NaN or
+/// infinite position as the reader does for binary files,
+/// [`geom_common::Error::InvalidMeshFile`] with
+/// [`geom_common::MeshProblem::NonFiniteCoordinate`] (file and point), also
+/// in ASCII files, whose parser rejects `nan` and `inf` as malformed.
+///
+/// # Errors
+/// Those of [`read_point_cloud_ply`].
+pub fn read_cloud_ply(path: impl AsRef<Path>) -> Result<PointCloud, geom_common::Error> {
+    use geom_common::{Error, MeshProblem};
+    let path = path.as_ref();
+    read_point_cloud_ply(path).map_err(|error| {
+        if non_finite_coordinate(&error).is_some() {
+            return error;
+        }
+        let Some((names, rows)) = lenient_ascii_vertices(path) else {
+            return error;
         };
+        let Some(positions) = group_values(&names, &rows, ["x", "y", "z"]) else {
+            return error;
+        };
+        let Some((vertex, position)) = first_non_finite(&positions) else {
+            return error;
+        };
+        let num_problems = positions.iter().filter(|v| !is_finite3(v)).count();
+        Error::InvalidMeshFile {
+            path: path.to_path_buf(),
+            source: Box::new(Error::InvalidMesh {
+                problem: MeshProblem::NonFiniteCoordinate { vertex, position },
+                num_problems,
+            }),
+        }
+    })
+}
+
+/// The vertex table of an ASCII PLY file read with Rust's `f64` parser,
+/// which, unlike the PLY parser, takes `nan` and `inf`: the property names
+/// and one row per vertex. `None` if the file is not ASCII PLY, its vertex
+/// element has a list property, or a value is not a number.
+fn lenient_ascii_vertices(path: &Path) -> Option<(Vec<String>, Vec<Vec<f64>>)> {
+    let text = std::fs::read_to_string(path).ok()?;
+    let mut lines = text.lines();
+    if lines.next()?.trim() != "ply" {
+        return None;
     }
-    DataError::FrameFile {
-        frame,
-        cause: source,
+    // Elements in order: (name, count, property names, has a list).
+    let mut elements: Vec<(String, usize, Vec<String>, bool)> = Vec::new();
+    let mut ascii = false;
+    for line in lines.by_ref() {
+        let words: Vec<&str> = line.split_whitespace().collect();
+        match words.as_slice() {
+            ["format", "ascii", ..] => ascii = true,
+            ["element", name, count] => {
+                elements.push((name.to_string(), count.parse().ok()?, Vec::new(), false))
+            }
+            ["property", "list", ..] => elements.last_mut()?.3 = true,
+            ["property", _, name] => elements.last_mut()?.2.push(name.to_string()),
+            ["end_header"] => break,
+            _ => {}
+        }
     }
+    let at = elements.iter().position(|e| e.0 == "vertex")?;
+    let (_, count, names, list) = &elements[at];
+    if !ascii || *list {
+        return None;
+    }
+    // In ASCII PLY each element instance is one line.
+    let skip: usize = elements[..at].iter().map(|e| e.1).sum();
+    let rows = lines
+        .skip(skip)
+        .take(*count)
+        .map(|line| {
+            let row: Vec<f64> = line
+                .split_whitespace()
+                .map(|v| v.parse().ok())
+                .collect::<Option<_>>()?;
+            (row.len() == names.len()).then_some(row)
+        })
+        .collect::<Option<Vec<_>>>()?;
+    Some((names.clone(), rows))
+}
+
+/// The values of properties `group` in every row, if all three are
+/// properties.
+fn group_values(names: &[String], rows: &[Vec<f64>], group: [&str; 3]) -> Option<Vec<[f64; 3]>> {
+    let column = |n: &str| names.iter().position(|m| m == n);
+    let [a, b, c] = [column(group[0])?, column(group[1])?, column(group[2])?];
+    Some(rows.iter().map(|r| [r[a], r[b], r[c]]).collect())
+}
+
+fn is_finite3(v: &[f64; 3]) -> bool {
+    v.iter().all(|x| x.is_finite())
+}
+
+/// The first entry of `values` that is not finite, with its index.
+fn first_non_finite(values: &[[f64; 3]]) -> Option<(usize, [f64; 3])> {
+    values
+        .iter()
+        .copied()
+        .enumerate()
+        .find(|(_, v)| !is_finite3(v))
 }
 
 /// The sequence manifest `sequence.json`.

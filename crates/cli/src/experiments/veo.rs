@@ -26,13 +26,13 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use geom_common::PointCloud;
-use geom_common::io::{PlyEncoding, read_point_cloud_ply, write_point_cloud_ply};
+use geom_common::io::{PlyEncoding, write_point_cloud_ply};
 use geom_common::sdf::{Obstacle, SignedDistance};
 use nalgebra::Vector3;
 use serde_json::{Value, json};
 use veo_quasistatic::airstream::{AirStream, estimate_normals, surface_areas};
 use veo_quasistatic::bar::{self, Bar};
-use veo_quasistatic::data::{Frame, Sequence, random_split};
+use veo_quasistatic::data::{Frame, Sequence, random_split, read_cloud_ply};
 use veo_quasistatic::metrics::{Table41, table_4_1};
 use veo_quasistatic::{
     Contact, ElasticObject, ForwardOptions, GradientMethod, Grouping, LameField, LameParameters,
@@ -99,9 +99,10 @@ pub fn field_file(path: &Path) -> PathBuf {
     path.to_path_buf()
 }
 
-/// Reads a PLY point cloud, naming the file on failure.
+/// Reads a PLY point cloud, naming the file on failure (and a NaN point,
+/// in ASCII files too).
 pub fn read_cloud(path: &Path) -> Result<PointCloud> {
-    read_point_cloud_ply(path).with_context(|| format!("cannot read {}", path.display()))
+    read_cloud_ply(path).with_context(|| format!("cannot read {}", path.display()))
 }
 
 fn write_cloud(path: &Path, cloud: &PointCloud) -> Result<()> {

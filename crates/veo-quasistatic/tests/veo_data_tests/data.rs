@@ -73,10 +73,98 @@ fn write_ascii_ply(path: &Path, properties: &[&str], rows: &[Vec<&str>]) {
 }
 
 #[test]
+fn ascii_nan_and_inf_are_named_like_binary_ones() {
+    // The PLY parser rejects `nan` and `inf` in ASCII files as malformed
+    // numbers; the frame reader still names the frame, file and point.
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("ascii.ply");
+    let names = [
+        "x", "y", "z", "fx", "fy", "fz", "attached", "tx", "ty", "tz",
+    ];
+    let row = |p: [&'static str; 3], f: [&'static str; 3], t: [&'static str; 4]| {
+        [p.as_slice(), f.as_slice(), t.as_slice()].concat()
+    };
+    let ok = row(["0", "0", "0"], ["0", "0", "0"], ["0", "0", "0", "0"]);
+    let cases = [
+        (
+            row(["1", "nan", "0"], ["0", "0", "0"], ["0", "0", "0", "0"]),
+            "position",
+        ),
+        (
+            row(["1", "0", "0"], ["-inf", "0", "0"], ["0", "0", "0", "0"]),
+            "force",
+        ),
+        (
+            row(["1", "0", "0"], ["0", "0", "0"], ["1", "0", "NaN", "0"]),
+            "target",
+        ),
+    ];
+    for (bad, what) in cases {
+        write_ascii_ply(&path, &names, &[ok.clone(), ok.clone(), bad]);
+        let err = Frame::read_ply(&path, 3).unwrap_err();
+        assert!(
+            matches!(
+                &err,
+                DataError::NonFinite { frame: 3, point: 2, what: w, file: Some(f), .. }
+                    if *w == what && f == &path
+            ),
+            "{what}: {err:?}"
+        );
+        let message = err.to_string();
+        assert!(
+            message.contains("ascii.ply") && message.contains("point 2"),
+            "{message}"
+        );
+    }
+    // A NaN target on a point that is not attached is ignored, as in binary
+    // files; the frame then fails only on what the PLY parser rejects.
+    let unattached = row(["1", "0", "0"], ["0", "0", "0"], ["0", "nan", "0", "0"]);
+    write_ascii_ply(&path, &names, &[ok.clone(), unattached]);
+    assert!(matches!(
+        Frame::read_ply(&path, 3).unwrap_err(),
+        DataError::FrameFile { frame: 3, .. }
+    ));
+    // Other malformed values stay parse errors.
+    let garbage = row(["1", "x1", "0"], ["0", "0", "0"], ["0", "0", "0", "0"]);
+    write_ascii_ply(&path, &names, &[ok.clone(), garbage]);
+    assert!(matches!(
+        Frame::read_ply(&path, 3).unwrap_err(),
+        DataError::FrameFile { frame: 3, .. }
+    ));
+
+    // Reference clouds: the reader's named NaN error, ASCII as binary.
+    write_ascii_ply(
+        &path,
+        &["x", "y", "z"],
+        &[
+            vec!["0", "0", "0"],
+            vec!["0", "0", "inf"],
+            vec!["nan", "1", "1"],
+        ],
+    );
+    match veo_quasistatic::data::read_cloud_ply(&path).unwrap_err() {
+        geom_common::Error::InvalidMeshFile { path: p, source } => {
+            assert_eq!(p, path);
+            match *source {
+                geom_common::Error::InvalidMesh {
+                    problem: geom_common::MeshProblem::NonFiniteCoordinate { vertex, position },
+                    num_problems,
+                } => {
+                    assert_eq!(vertex, 1);
+                    assert_eq!(position[2], f64::INFINITY);
+                    assert_eq!(num_problems, 2);
+                }
+                other => panic!("{other:?}"),
+            }
+        }
+        other => panic!("{other:?}"),
+    }
+}
+
+#[test]
 fn nan_positions_name_point_and_frame() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("nan.ply");
-    // Binary, since ASCII PLY readers do not parse `nan`.
     let mut bytes = b"ply\nformat binary_little_endian 1.0\nelement vertex 2\n\
         property double x\nproperty double y\nproperty double z\nend_header\n"
         .to_vec();
@@ -97,6 +185,7 @@ fn nan_positions_name_point_and_frame() {
         ),
         "{err:?}"
     );
+    assert!(err.to_string().contains("nan.ply"), "{err}");
 
     let mut bad = frame(5, 0);
     bad.positions[3].y = f64::NAN;
