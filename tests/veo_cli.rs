@@ -541,3 +541,46 @@ fn ascii_nan_points_are_named_errors() {
         &["reference.ply", "vertex 5", "non-finite coordinate"],
     );
 }
+
+#[test]
+fn a_dropped_object_rests_on_the_plane() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("drop");
+    dreb(&[
+        "veo",
+        "simulate",
+        "--scene",
+        path(&test_scene("veo_drop_tiny.toml")),
+        "--out",
+        path(&run),
+        "--record",
+        "none",
+    ])
+    .expect_code(0);
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("report.json")).unwrap()).unwrap();
+    assert_eq!(report["result"]["solver"]["steps_done"], 3);
+    let contact = &report["result"]["analysis"]["contacts"][0];
+    let points = positions(&run.join("final.ply"));
+    let n = points.len();
+    assert!(n > 20, "{n} points");
+    // The plane is y = 50 mm, above the lowest rest points.
+    let plane = 0.05;
+    assert!(
+        contact["min_distance_rest"].as_f64().unwrap() < -1e-3,
+        "{contact}"
+    );
+    let lowest = points.iter().map(|p| p[1] - plane).fold(f64::MAX, f64::min);
+    assert!((lowest - contact["min_distance"].as_f64().unwrap()).abs() < 1e-12);
+    // Resting: the plane carries the weight W = ρ g Σ V (V = spacing³ per
+    // point), so the lowest point is inside it, but by less than if all of
+    // W sat on that one point, W / (2 V α_c) = ρ g n / (2 α_c) (0.24 mm).
+    let bound = 1000.0 * 9.81 * n as f64 / (2.0 * 1e9);
+    assert!(
+        lowest < 0.0 && lowest > -bound,
+        "lowest {lowest}, bound {bound}"
+    );
+    // More than one point carries it (a resting body on three or more).
+    let touching = points.iter().filter(|p| p[1] - plane < 1e-6).count();
+    assert!(touching >= 3, "{touching} points on the plane");
+}
