@@ -15,8 +15,12 @@
 //! - `--grouping points|layers`: one (μ, λ) per point (default) or per
 //!   lattice layer x = const (a segmentation prior: the bands are layers);
 //! - `--poisson-start ν`: start the per-point fit from the homogeneous fit's
-//!   Young's modulus with Poisson's ratio ν instead of the fit's own.
+//!   Young's modulus with Poisson's ratio ν instead of the fit's own;
+//! - `--report-every K`: print the loss and Table 4.1's test average of the
+//!   per-point fit every K epochs while it runs (default 0: never).
 
+use std::io::Write;
+use std::ops::ControlFlow;
 use std::time::Instant;
 
 use nalgebra::Vector3;
@@ -38,6 +42,7 @@ struct Args {
     homogeneous_epochs: usize,
     poisson_start: Option<f64>,
     layers: bool,
+    report_every: usize,
 }
 
 fn parse_args() -> Result<Args, Box<dyn std::error::Error>> {
@@ -53,6 +58,7 @@ fn parse_args() -> Result<Args, Box<dyn std::error::Error>> {
         homogeneous_epochs: 30,
         poisson_start: None,
         layers: false,
+        report_every: 0,
     };
     let mut it = std::env::args().skip(1);
     while let Some(a) = it.next() {
@@ -83,6 +89,7 @@ fn parse_args() -> Result<Args, Box<dyn std::error::Error>> {
                 }
             }
             "--poisson-start" => args.poisson_start = Some(value()?.parse()?),
+            "--report-every" => args.report_every = value()?.parse()?,
             _ => positional.push(a.parse::<f64>()?),
         }
     }
@@ -275,7 +282,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         None => homogeneous.lame.clone(),
     };
     let timer = Instant::now();
-    let learned = learner.learn(
+    let report_every = args.report_every;
+    let learned = learner.learn_with(
         &start,
         &LearningOptions {
             epochs,
@@ -289,6 +297,22 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 Grouping::PerPoint
             },
             ..LearningOptions::default()
+        },
+        |state| {
+            if report_every > 0 && state.epoch > 0 && state.epoch % report_every == 0 {
+                match evaluate(state.lame) {
+                    Ok(t) => println!(
+                        "  epoch {}: loss {:.3e}, test average {:.4} mm, {:.0} s",
+                        state.epoch,
+                        state.loss,
+                        t.average * 1e3,
+                        timer.elapsed().as_secs_f64()
+                    ),
+                    Err(e) => println!("  epoch {}: evaluation failed: {e}", state.epoch),
+                }
+                std::io::stdout().flush().ok();
+            }
+            ControlFlow::Continue(())
         },
     )?;
     let seconds = timer.elapsed().as_secs_f64();
