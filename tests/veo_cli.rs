@@ -86,8 +86,7 @@ fn positions(file: &Path) -> Vec<[f64; 3]> {
     rows.iter().map(|r| [r[x], r[y], r[z]]).collect()
 }
 
-/// A binary PLY point cloud with only x y z (the PLY reader takes NaN in
-/// binary files only).
+/// A binary PLY point cloud with only x y z.
 fn write_ply(file: &Path, points: &[[f64; 3]]) {
     let mut bytes = format!(
         "ply\nformat binary_little_endian 1.0\nelement vertex {}\nproperty double x\n\
@@ -382,4 +381,206 @@ fn bad_inputs_are_named_errors() {
         ]),
         &["deformed", "3 entries, expected 24"],
     );
+}
+
+#[test]
+fn ctrl_c_stops_learning_after_an_epoch_and_writes_the_field() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = generate(dir.path());
+    let run = dir.path().join("run");
+    let mut child = std::process::Command::new(dreb_tests::dreb_binary())
+        .args([
+            "veo",
+            "learn",
+            "--data",
+            path(&data),
+            "--epochs",
+            "1000000",
+            "--homogeneous-epochs",
+            "0",
+            "--out",
+            path(&run),
+            "--record",
+            "mcap",
+        ])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("dreb starts");
+    // The recording is flushed after every epoch (a few hundred bytes
+    // each); 5 KB is a few epochs past the 3 KB of the start.
+    let recording = run.join("recording.mcap");
+    let start = std::time::Instant::now();
+    while !std::fs::metadata(&recording).is_ok_and(|m| m.len() > 5000) {
+        if let Some(status) = child.try_wait().unwrap() {
+            panic!("dreb ended early: {status}");
+        }
+        assert!(
+            start.elapsed().as_secs() < 300,
+            "the recording did not grow"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let sent = std::process::Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(sent.success());
+    let output = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(output.status.code(), Some(130), "{stderr}");
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("report.json")).unwrap()).unwrap();
+    assert_eq!(report["status"], "interrupted");
+    let learning = &report["result"]["learning"];
+    assert_eq!(learning["stopped_early"], true, "{learning}");
+    let epochs = learning["epochs"].as_u64().unwrap();
+    assert!(epochs > 0 && epochs < 1_000_000, "{epochs}");
+    assert_eq!(losses(learning).len() as u64, epochs + 1);
+    assert!(report["result"]["table_4_1"].is_null());
+    assert_eq!(positions(&run.join("learned.ply")).len(), 24);
+}
+
+#[test]
+fn error_causes_are_printed_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = generate(dir.path());
+    let run = dir.path().join("run");
+    let learn = || {
+        dreb(&[
+            "veo",
+            "learn",
+            "--data",
+            path(&data),
+            "--out",
+            path(&run),
+            "--force",
+            "--record",
+            "none",
+        ])
+    };
+    let once = |out: &Output, cause: &str| {
+        out.expect_code(1);
+        assert_eq!(
+            out.stderr.matches(cause).count(),
+            1,
+            "`{cause}` in:\n{}",
+            out.stderr
+        );
+    };
+    // A forward solve that fails (VeoError::ForwardFailed).
+    let failed = dreb(&[
+        "run",
+        path(&test_scene("veo_bar_tiny.toml")),
+        "--out",
+        path(&dir.path().join("failed")),
+        "--record",
+        "none",
+        "--set",
+        "forward.max_iterations=1",
+    ]);
+    once(&failed, "forward solve of frame 0 failed");
+    once(&failed, "Newton did not converge in 1 iterations");
+    // A malformed manifest (DataError::Manifest).
+    let manifest = data.join("sequence.json");
+    let original = std::fs::read(&manifest).unwrap();
+    std::fs::write(&manifest, "{").unwrap();
+    once(&learn(), "EOF while parsing");
+    std::fs::write(&manifest, original).unwrap();
+    // A missing frame file (DataError::FrameFile around an I/O error).
+    std::fs::remove_file(data.join("frame_0001.ply")).unwrap();
+    once(&learn(), "No such file or directory");
+}
+
+/// An ASCII PLY point cloud with only x y z, each value as written.
+fn write_ascii_ply(file: &Path, points: &[[&str; 3]]) {
+    let mut text = format!(
+        "ply\nformat ascii 1.0\nelement vertex {}\nproperty double x\n\
+         property double y\nproperty double z\nend_header\n",
+        points.len()
+    );
+    for p in points {
+        text += &(p.join(" ") + "\n");
+    }
+    std::fs::write(file, text).unwrap();
+}
+
+#[test]
+fn ascii_nan_points_are_named_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = generate(dir.path());
+    let run = dir.path().join("run");
+    let learn = || {
+        dreb(&[
+            "veo",
+            "learn",
+            "--data",
+            path(&data),
+            "--out",
+            path(&run),
+            "--force",
+            "--record",
+            "none",
+        ])
+    };
+    let mut points = vec![["0", "0", "0"]; 24];
+    points[5] = ["0", "nan", "0"];
+    // A frame: the frame, its file and the point.
+    let frame = data.join("frame_0001.ply");
+    let original = std::fs::read(&frame).unwrap();
+    write_ascii_ply(&frame, &points);
+    expect_error(
+        &learn(),
+        &["frame 1", "frame_0001.ply", "point 5", "not finite"],
+    );
+    std::fs::write(&frame, original).unwrap();
+    // The reference cloud: the file and the point.
+    write_ascii_ply(&data.join("reference.ply"), &points);
+    expect_error(
+        &learn(),
+        &["reference.ply", "vertex 5", "non-finite coordinate"],
+    );
+}
+
+#[test]
+fn a_dropped_object_rests_on_the_plane() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("drop");
+    dreb(&[
+        "veo",
+        "simulate",
+        "--scene",
+        path(&test_scene("veo_drop_tiny.toml")),
+        "--out",
+        path(&run),
+        "--record",
+        "none",
+    ])
+    .expect_code(0);
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("report.json")).unwrap()).unwrap();
+    assert_eq!(report["result"]["solver"]["steps_done"], 3);
+    let contact = &report["result"]["analysis"]["contacts"][0];
+    let points = positions(&run.join("final.ply"));
+    let n = points.len();
+    assert!(n > 20, "{n} points");
+    // The plane is y = 50 mm, above the lowest rest points.
+    let plane = 0.05;
+    assert!(
+        contact["min_distance_rest"].as_f64().unwrap() < -1e-3,
+        "{contact}"
+    );
+    let lowest = points.iter().map(|p| p[1] - plane).fold(f64::MAX, f64::min);
+    assert!((lowest - contact["min_distance"].as_f64().unwrap()).abs() < 1e-12);
+    // Resting: the plane carries the weight W = ρ g Σ V (V = spacing³ per
+    // point), so the lowest point is inside it, but by less than if all of
+    // W sat on that one point, W / (2 V α_c) = ρ g n / (2 α_c) (0.24 mm).
+    let bound = 1000.0 * 9.81 * n as f64 / (2.0 * 1e9);
+    assert!(
+        lowest < 0.0 && lowest > -bound,
+        "lowest {lowest}, bound {bound}"
+    );
+    // More than one point carries it (a resting body on three or more).
+    let touching = points.iter().filter(|p| p[1] - plane < 1e-6).count();
+    assert!(touching >= 3, "{touching} points on the plane");
 }
