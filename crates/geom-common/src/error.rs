@@ -209,6 +209,22 @@ pub enum Error {
         /// Estimated 2-norm condition number (∞ when exactly singular).
         condition: f64,
     },
+    /// The weighted quadratic fit of a meshless Laplacian
+    /// ([`crate::meshless_laplacian`]) is singular or badly conditioned: the
+    /// point and its neighbours lie on (or near) one conic, e.g. one line or
+    /// two lines, so the second derivatives are not determined.
+    #[error(
+        "the quadratic fit of the meshless Laplacian at point {point} is singular or badly \
+         conditioned (condition estimate {condition:e}); the point and its neighbours lie on or \
+         near one conic (e.g. one or two lines)"
+    )]
+    DegenerateQuadraticFit {
+        /// Point index.
+        point: usize,
+        /// Estimated 2-norm condition number of the equilibrated normal
+        /// equations (∞ when exactly singular).
+        condition: f64,
+    },
     /// An MLS weight is negative or not finite.
     #[error(
         "MLS weight of neighbour {neighbour} of point {point} is {weight} (must be finite and ≥ 0)"

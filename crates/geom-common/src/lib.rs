@@ -18,7 +18,9 @@
 //! - [`mls`]: moving-least-squares deformation gradients (thesis eq. 3.1 and
 //!   the closed form below it) with their constant derivative ∂F/∂y.
 //! - [`alignment`]: rigid (Kabsch) alignment of corresponding point sets.
-//! - [`laplacian`]: the cotangent Laplacian and barycentric vertex areas.
+//! - [`laplacian`]: the cotangent Laplacian and barycentric vertex areas;
+//!   [`meshless_laplacian`]: a meshless Laplacian of a flat-at-rest point
+//!   sampling (weighted least-squares quadratic reproduction).
 //! - [`assembly`], [`linear_solver`], [`newton`]: element energies, sparse
 //!   assembly with a fixed pattern, sparse Cholesky with symbolic reuse and a
 //!   diagonal-shift fallback, and a Newton minimiser with line search.
@@ -53,6 +55,7 @@ pub mod laplacian;
 pub mod lbfgs;
 pub mod linear_solver;
 pub mod mesh;
+pub mod meshless_laplacian;
 pub mod mls;
 pub mod neighborhood;
 pub mod newton;

@@ -4,6 +4,7 @@ mod io;
 mod lbfgs;
 mod linear_solver;
 mod mesh;
+mod meshless_laplacian;
 mod mls;
 mod neighborhood;
 mod newton;
