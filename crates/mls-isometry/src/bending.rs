@@ -1,6 +1,10 @@
-//! The quadratic bending energy of Bergou et al. 2006 (thesis §3.4).
+//! The quadratic bending energy of Bergou et al. 2006 (thesis §3.4), with
+//! the cotangent Laplacian of a triangulation or the meshless Laplacian of a
+//! point sampling ("computed from a meshless discretization \[113\], or
+//! from a triangulation of the input surface").
 
 use geom_common::laplacian::CotanLaplacian;
+use geom_common::meshless_laplacian::MeshlessLaplacian;
 use nalgebra::Vector3;
 
 use crate::error::{IsometryError, Result};
@@ -33,7 +37,15 @@ impl QuadraticBending {
     /// [`IsometryError::InvalidParameter`] for negative `k` or non-positive
     /// areas of vertices with a Laplacian row.
     pub fn new(stiffness: f64, laplacian: &CotanLaplacian, areas: &[f64]) -> Result<Self> {
-        Self::from_rows(stiffness, laplacian, areas, |_| true)
+        let rows = |i| laplacian.row(i);
+        Self::from_rows(
+            stiffness,
+            laplacian.len(),
+            rows,
+            areas,
+            |_| true,
+            |k, a| k / a,
+        )
     }
 
     /// The energy of [`new`](Self::new) for the cotangent Laplacian of
@@ -51,16 +63,70 @@ impl QuadraticBending {
         for &v in mesh.topology().boundary_loops().iter().flatten() {
             boundary[v] = true;
         }
-        Self::from_rows(stiffness, &CotanLaplacian::new(mesh), areas, |i| {
-            !boundary[i]
-        })
+        let laplacian = CotanLaplacian::new(mesh);
+        let rows = |i| laplacian.row(i);
+        let keep = |i: usize| !boundary[i];
+        Self::from_rows(stiffness, laplacian.len(), rows, areas, keep, |k, a| k / a)
     }
 
-    fn from_rows(
+    /// `E_bend = (k/2) Σᵢ Aᵢ ‖(L Y)ᵢ‖²` with the meshless Laplacian
+    /// `L ≈ Δ` of the rest coordinates (thesis §3.4 with `L` "computed from
+    /// a meshless discretization"), the same energy as [`new`](Self::new)
+    /// since the cotangent `L` there is `≈ −A Δ`. Its Hessian
+    /// `Q = k Lᵀ A L` is constant and positive semi-definite. Every row,
+    /// one-sided ones included, is exact on quadratics, so the energy
+    /// vanishes at every affine flat state and approximates `(k/2) ∫ ‖ΔY‖²`
+    /// over the whole sheet (O(h²) for a cylinder wrap of a jittered cloud).
+    ///
+    /// # Errors
+    /// As [`new`](Self::new).
+    pub fn meshless(stiffness: f64, laplacian: &MeshlessLaplacian, areas: &[f64]) -> Result<Self> {
+        let rows = |i| laplacian.row(i);
+        Self::from_rows(
+            stiffness,
+            laplacian.len(),
+            rows,
+            areas,
+            |_| true,
+            |k, a| k * a,
+        )
+    }
+
+    /// The energy of [`meshless`](Self::meshless) summed over the samples
+    /// that are not one-sided ([`MeshlessLaplacian::is_one_sided`]: not
+    /// inside the convex hull of their neighbours, i.e. on the boundary), as
+    /// [`interior`](Self::interior) skips the boundary vertices.
+    ///
+    /// A one-sided row, unlike a cotangent boundary row, does vanish at flat
+    /// states, so skipping it is not needed for consistency. It is a choice:
+    /// the one-sided fit is an extrapolation (larger weights, a first-order
+    /// curvature estimate that depends on how the edge happens to be
+    /// sampled), and without those rows a free edge carries no bending
+    /// moment of its own, as in the hinge form of Bergou et al., and the
+    /// energy equals the cotangent one on a grid (same rows, same areas).
+    /// The price is the energy of a strip about h/2 wide along the boundary:
+    /// a bent state's energy converges at O(h) instead of O(h²).
+    ///
+    /// # Errors
+    /// As [`new`](Self::new).
+    pub fn meshless_interior(
         stiffness: f64,
-        laplacian: &CotanLaplacian,
+        laplacian: &MeshlessLaplacian,
+        areas: &[f64],
+    ) -> Result<Self> {
+        let rows = |i| laplacian.row(i);
+        let keep = |i: usize| !laplacian.is_one_sided(i);
+        Self::from_rows(stiffness, laplacian.len(), rows, areas, keep, |k, a| k * a)
+    }
+
+    /// The energy `(k/2) Σ_{i kept} sᵢ ‖(L Y)ᵢ‖²` with `sᵢ = scale(k, Aᵢ)`.
+    fn from_rows<'a>(
+        stiffness: f64,
+        len: usize,
+        row: impl Fn(usize) -> (&'a [usize], &'a [f64]),
         areas: &[f64],
         keep: impl Fn(usize) -> bool,
+        scale: impl Fn(f64, f64) -> f64,
     ) -> Result<Self> {
         if !(stiffness.is_finite() && stiffness >= 0.0) {
             return Err(IsometryError::InvalidParameter {
@@ -69,21 +135,21 @@ impl QuadraticBending {
                 reason: "must be finite and non-negative",
             });
         }
-        if areas.len() != laplacian.len() {
+        if areas.len() != len {
             return Err(IsometryError::Length {
                 name: "areas",
                 len: areas.len(),
-                expected: laplacian.len(),
+                expected: len,
             });
         }
         let mut triplets = Vec::new();
         for (i, &area) in areas.iter().enumerate() {
-            let (cols, vals) = laplacian.row(i);
+            let (cols, vals) = row(i);
             if cols.is_empty() || !keep(i) {
                 continue;
             }
             crate::error::positive("area", area)?;
-            let scale = stiffness / area;
+            let scale = scale(stiffness, area);
             for (&a, &la) in cols.iter().zip(vals) {
                 for (&b, &lb) in cols.iter().zip(vals) {
                     if a >= b {
@@ -93,7 +159,7 @@ impl QuadraticBending {
             }
         }
         Ok(Self {
-            hessian: LowerCsc::from_triplets(areas.len(), triplets),
+            hessian: LowerCsc::from_triplets(len, triplets),
         })
     }
 

@@ -1,3 +1,4 @@
+mod bending;
 mod constraints;
 mod dynamics;
 mod errors;
