@@ -139,7 +139,7 @@ impl MeshlessLaplacian {
                 reason: "must be finite and > 1",
             });
         }
-        if !(options.max_condition >= 1.0) {
+        if options.max_condition.is_nan() || options.max_condition < 1.0 {
             return Err(Error::InvalidParameter {
                 name: "max_condition",
                 value: options.max_condition.to_string(),
@@ -278,8 +278,9 @@ fn row(
     let equilibrated = Moment::from_fn(|r, c| moment[(r, c)] * scale[r] * scale[c]);
     let eigenvalues = SymmetricEigen::new(equilibrated).eigenvalues;
     let (lo, hi) = (eigenvalues.min(), eigenvalues.max());
+    // NaN eigenvalues fail `lo > 0` too.
     let condition = if lo > 0.0 { hi / lo } else { f64::INFINITY };
-    if !(condition <= options.max_condition) {
+    if condition > options.max_condition {
         return Err(degenerate(condition));
     }
     let cholesky = equilibrated

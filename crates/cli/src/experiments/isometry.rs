@@ -16,6 +16,7 @@
 use std::path::Path;
 
 use anyhow::{Context, Result};
+use geom_common::meshless_laplacian::{MeshlessLaplacian, MeshlessOptions};
 use geom_common::sdf::{Obstacle, SignedDistance};
 use geom_common::tangent_plane::{RestCoordinates, plane_fit};
 use geom_common::{TriMesh, io};
@@ -35,7 +36,7 @@ use crate::recording::{Interrupt, MESH_PATH, Recording};
 use crate::scene::IsometryScene;
 use crate::scene::MeshSource;
 use crate::scene::isometry::{
-    ConstraintKind, Neighbourhood, PinMotionSpec, RestCoordinatesFrom, Substrate,
+    ConstraintKind, LaplacianKind, Neighbourhood, PinMotionSpec, RestCoordinatesFrom, Substrate,
 };
 
 /// Logging path of the pinned samples.
@@ -89,7 +90,14 @@ pub fn run(
         (ConstraintKind::WarpWeft, _) => anyhow::bail!("warp_weft constraints need a grid mesh"),
     };
     let k = bending_modulus(m.young, m.thickness, m.poisson);
-    let bending = QuadraticBending::interior(k, &mesh, samples.areas())?;
+    let bending = match scene.bending.laplacian {
+        LaplacianKind::Cotan => QuadraticBending::interior(k, &mesh, samples.areas())?,
+        LaplacianKind::Meshless => {
+            let laplacian = MeshlessLaplacian::new(target, &MeshlessOptions::default())
+                .context("key `bending.laplacian` = \"meshless\"")?;
+            QuadraticBending::meshless_interior(k, &laplacian, samples.areas())?
+        }
+    };
     let p = &scene.projection;
     let options = StepOptions {
         dt: scene.time.dt,

@@ -25,6 +25,9 @@ pub struct IsometryScene {
     /// `[sheet]`: sampling, constraints, pins, gravity.
     #[serde(default)]
     pub sheet: Sheet,
+    /// `[bending]`: the discrete Laplacian of the quadratic bending energy.
+    #[serde(default)]
+    pub bending: Bending,
     /// `[substrate]`: a compressed substrate the sheet is coupled to (skin).
     pub substrate: Option<Substrate>,
 }
@@ -244,6 +247,30 @@ pub enum ConstraintKind {
     WarpWeft,
 }
 
+/// `[bending]` (thesis §3.4: `L` "computed from a meshless discretization,
+/// or from a triangulation of the input surface").
+#[derive(Debug, Clone, Copy, Default, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct Bending {
+    /// "cotan" (the mesh's cotangent Laplacian, default) or "meshless"
+    /// (weighted least-squares quadratic reproduction on the samples'
+    /// neighbourhoods and rest coordinates; needs at least 5 neighbours per
+    /// sample). Both skip the boundary rows.
+    #[serde(default)]
+    pub laplacian: LaplacianKind,
+}
+
+/// `bending.laplacian`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LaplacianKind {
+    /// The cotangent Laplacian of the mesh.
+    #[default]
+    Cotan,
+    /// The meshless Laplacian of the samples.
+    Meshless,
+}
+
 /// `[material]` of an inextensible sheet: the bending stiffness follows from
 /// E h³.
 #[derive(Debug, Clone, Deserialize, Serialize)]
@@ -371,5 +398,46 @@ impl IsometryScene {
     /// Loads the sheet.
     pub fn load_geometry(&self) -> Result<Geometry> {
         Ok(Geometry::Mesh(Box::new(self.mesh.load()?)))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const BASE: &str = r#"
+[mesh]
+type = "grid"
+width = 1.0
+height = 1.0
+nx = 4
+ny = 4
+[material]
+thickness = 1e-3
+young = 1e6
+density = 200.0
+[time]
+dt = 1e-3
+duration = 1e-2
+"#;
+
+    fn parse(extra: &str) -> anyhow::Result<IsometryScene> {
+        let table: toml::Table = format!("{BASE}{extra}").parse()?;
+        let scene: IsometryScene = serde_path_to_error::deserialize(toml::Value::Table(table))
+            .map_err(|e| anyhow::anyhow!("key `{}`: {}", e.path(), e.inner()))?;
+        scene.check()?;
+        Ok(scene)
+    }
+
+    #[test]
+    fn bending_laplacian_defaults_to_cotan_and_rejects_unknown_values() {
+        assert_eq!(parse("").unwrap().bending.laplacian, LaplacianKind::Cotan);
+        let meshless = parse("[bending]\nlaplacian = \"meshless\"\n").unwrap();
+        assert_eq!(meshless.bending.laplacian, LaplacianKind::Meshless);
+        let err = parse("[bending]\nlaplacian = \"sph\"\n")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("bending.laplacian"), "{err}");
+        assert!(err.contains("unknown variant `sph`"), "{err}");
     }
 }
