@@ -257,3 +257,18 @@ fn bad_neighbourhoods_are_named_errors_with_the_sample() {
     }
     assert!(MeshlessLaplacian::new(&rest, &Default::default()).is_ok());
 }
+
+#[test]
+fn weights_do_not_depend_on_the_number_of_threads() {
+    let points = jittered_square(12, 8);
+    let nb = Neighborhoods::k_nearest(&points, 10).unwrap();
+    let rest = RestCoordinates::from_pattern(&uvs(&points), &nb);
+    let run = |threads: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| laplacian(&rest))
+    };
+    assert_eq!(run(1), run(3));
+}
