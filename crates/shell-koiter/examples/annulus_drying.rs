@@ -3,9 +3,10 @@
 //! the shape descriptors of docs/shell.md ("Annulus thickness study").
 //!
 //! `cargo run --release -p shell-koiter --example annulus_drying --
-//! THICKNESS md|iso RINGS DT DURATION [lumped|consistent [STEP_TOL]]` prints
-//! one JSON line (STEP_TOL: the step's relative gradient tolerance, the
-//! scene's 1e-4 by default): the
+//! THICKNESS md|iso RINGS DT DURATION [lumped|consistent [STEP_TOL
+//! [HALVINGS]]]` prints one JSON line (STEP_TOL: the step's relative
+//! gradient tolerance, the scene's 1e-4 by default; HALVINGS: how often a
+//! failed step may be halved, `solve.max_step_halvings`, 0 by default): the
 //! peak |H| and its time, and at the peak and at the end the area-weighted
 //! mean curvature H, mean principal curvatures κ₁ ≥ κ₂ (of a⁻¹b per face),
 //! mean Gaussian curvature K, the z extent, and the alignment |cos| of the
@@ -116,6 +117,7 @@ fn main() {
     let duration: f64 = args[5].parse().expect("duration");
     let lumped = args.get(6).is_some_and(|a| a == "lumped");
     let step_tolerance: f64 = args.get(7).map_or(1e-4, |a| a.parse().expect("tolerance"));
+    let halvings: usize = args.get(8).map_or(0, |a| a.parse().expect("halvings"));
 
     let mesh = generators::annulus(0.01, 0.02, rings).unwrap();
     let n = mesh.num_faces();
@@ -149,6 +151,7 @@ fn main() {
         },
         step_relative_tolerance: step_tolerance,
         projection: PsdProjection::Clamp(0.0),
+        max_step_halvings: halvings,
         ..ShellOptions::default()
     };
     let energy = KoiterShell::new(&mesh, rest, NORMALS);
@@ -188,10 +191,14 @@ fn main() {
     let start = Instant::now();
     let (mut peak, mut peak_time) = (Shape::default(), 0.0);
     let mut failure = String::new();
-    let mut iterations = 0;
+    let (mut iterations, mut max_substeps, mut min_dt) = (0, 1, dt);
     for _ in 0..steps {
         match shell.step(dt) {
-            Ok(r) => iterations += r.newton.iterations,
+            Ok(r) => {
+                iterations += r.newton.iterations;
+                max_substeps = max_substeps.max(r.substeps);
+                min_dt = min_dt.min(r.min_dt);
+            }
             Err(e) => {
                 failure = format!("{e}");
                 break;
@@ -207,7 +214,7 @@ fn main() {
     let d = shell.diffusion();
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
     println!(
-        "{{\"thickness\": {h}, \"machine_direction\": {machine_direction}, \"rings\": {rings}, \"vertices\": {nv}, \"dt\": {dt}, \"t_end\": {:.3}, \"failure\": {:?}, \"newton_iterations\": {iterations}, \"wall_s\": {:.1}, \"m_top\": {:.3}, \"m_bottom\": {:.3}, \"peak_time\": {peak_time:.3}, \"peak\": {}, \"end\": {}}}",
+        "{{\"thickness\": {h}, \"machine_direction\": {machine_direction}, \"rings\": {rings}, \"vertices\": {nv}, \"dt\": {dt}, \"t_end\": {:.3}, \"failure\": {:?}, \"newton_iterations\": {iterations}, \"max_substeps\": {max_substeps}, \"min_dt\": {min_dt:e}, \"wall_s\": {:.1}, \"m_top\": {:.3}, \"m_bottom\": {:.3}, \"peak_time\": {peak_time:.3}, \"peak\": {}, \"end\": {}}}",
         sim.time(),
         failure,
         start.elapsed().as_secs_f64(),

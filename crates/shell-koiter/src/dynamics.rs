@@ -26,14 +26,14 @@
 //! measured with the same operator, at the previous angles.
 //!
 //! ## Time-step control
-//! With [`ShellOptions::max_step_halvings`] > 0, a step whose Newton solve
+//! With [`ShellOptions::max_step_halvings`] > 0, a step whose solve (Newton or L-BFGS)
 //! fails is retried as two steps of half the length, recursively, down to
 //! Δt/2^k; [`ShellSimulation::step_with`] lets the caller update the rest
 //! state at the end time of every sub-step (a growth ramp).
 
 use geom_common::TriMesh;
 use geom_common::assembly::{Assembler, ElementEnergy, HessianPattern, PsdProjection};
-use geom_common::newton::{Newton, NewtonOptions, NewtonReport, Objective};
+use geom_common::newton::{NewtonOptions, NewtonReport, Objective};
 use nalgebra::{DMatrixViewMut, Matrix2, Vector3};
 
 use crate::error::{Result, ShellError};
@@ -41,7 +41,7 @@ use crate::ground::GroundPlane;
 use crate::koiter_energy::{KoiterShell, ShapeOperator};
 use crate::material::StVK;
 use crate::rest_state::ShellRestState;
-use crate::step_solver::{StepSolver, StepSolvers};
+use crate::step_solver::{StepMinimizer, StepSolver};
 
 /// Lumped vertex masses λᵢ = Σ_{f∋i} ρ h_f √det ā_f / 6 (thesis §2.3,
 /// "Mass Matrix").
@@ -127,7 +127,7 @@ pub struct ShellSimulation {
     dofs: Vec<f64>,
     velocities: Vec<f64>,
     assembler: Assembler,
-    solvers: StepSolvers,
+    minimizer: StepMinimizer,
     options: ShellOptions,
     time: f64,
 }
@@ -186,7 +186,7 @@ impl ShellSimulation {
             inertia: &inertia,
         };
         let pattern = HessianPattern::with_removed_dofs(&step, elastic.num_dofs(), &removed);
-        let newton = Newton::new(&pattern)?;
+        let minimizer = StepMinimizer::try_new(options.solver, &pattern)?;
         Ok(Self {
             mesh,
             inertia,
@@ -194,7 +194,7 @@ impl ShellSimulation {
             dofs: elastic.initial_dofs(&initial),
             elastic,
             assembler: Assembler::new(pattern),
-            solvers: StepSolvers::new(newton),
+            minimizer,
             options,
             time: 0.0,
         })
@@ -262,8 +262,8 @@ impl ShellSimulation {
     /// there. A failed attempt leaves positions, velocities and time
     /// untouched; with halvings left it is replaced by two half steps. If
     /// the step fails, the simulation stays at the last sub-step that
-    /// succeeded, with `prepare` called at that time, and the Newton error is
-    /// returned.
+    /// succeeded, with `prepare` called at that time, and the solver's error
+    /// is returned.
     pub fn step_with<F>(&mut self, dt: f64, mut prepare: F) -> Result<StepReport>
     where
         F: FnMut(&mut Self, f64) -> Result<()>,
@@ -300,7 +300,7 @@ impl ShellSimulation {
                 });
                 Ok(())
             }
-            Err(ShellError::Geom(_)) if halvings > 0 => {
+            Err(e) if halvings > 0 && e.is_solver_failure() => {
                 self.advance(0.5 * dt, halvings - 1, prepare, total)?;
                 self.advance(0.5 * dt, halvings - 1, prepare, total)
             }
@@ -431,8 +431,7 @@ impl ShellSimulation {
             assembler: &mut self.assembler,
             projection: self.options.projection,
         };
-        self.solvers
-            .minimize(self.options.solver, &mut objective, x, newton)
+        self.minimizer.minimize(&mut objective, x, newton)
     }
 
     /// The damping energy for a step of length `dt` from the current state:

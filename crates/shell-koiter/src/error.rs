@@ -102,4 +102,51 @@ pub enum ShellError {
         /// The parser's error, with line and column.
         source: serde_json::Error,
     },
+    /// The points given to a sphere fit lie on a plane or a line (or are
+    /// too few), so no sphere fits them.
+    #[error("no sphere fits the {vertices} interior vertices (coplanar or too few)")]
+    SphereFitDegenerate {
+        /// Number of points fitted.
+        vertices: usize,
+    },
+    /// L-BFGS reached its iteration limit.
+    #[error(
+        "L-BFGS did not converge in {iterations} iterations \
+         (gradient norm {gradient_norm:e}, tolerance {tolerance:e})"
+    )]
+    LbfgsNotConverged {
+        /// Iterations done.
+        iterations: usize,
+        /// Final gradient norm.
+        gradient_norm: f64,
+        /// Requested tolerance.
+        tolerance: f64,
+    },
+    /// L-BFGS's line search found no acceptable step, from the quasi-Newton
+    /// direction or from the restarted one.
+    #[error(
+        "line search failed at L-BFGS iteration {iteration}: no decrease after {steps} halvings \
+         (energy {energy:e}, gradient norm {gradient_norm:e})"
+    )]
+    LbfgsLineSearchFailed {
+        /// L-BFGS iteration.
+        iteration: usize,
+        /// Halvings tried.
+        steps: usize,
+        /// Energy at the current iterate.
+        energy: f64,
+        /// Gradient norm at the current iterate.
+        gradient_norm: f64,
+    },
+}
+
+impl ShellError {
+    /// Whether the error is a failed solve of a step (Newton's or L-BFGS's)
+    /// rather than bad input, so that a smaller step may succeed.
+    pub fn is_solver_failure(&self) -> bool {
+        matches!(
+            self,
+            Self::Geom(_) | Self::LbfgsNotConverged { .. } | Self::LbfgsLineSearchFailed { .. }
+        )
+    }
 }

@@ -113,6 +113,9 @@ pub struct KoiterShell {
     /// Per face: which local vertex slot (3, 4, 5) holds the opposite vertex
     /// of each edge, or `None` on the boundary.
     opposite_slots: Vec<[Option<u8>; 3]>,
+    /// Per face: the number of local vertex slots (3 to 6); the face's
+    /// angles follow them in the compact layout.
+    vertex_slots: Vec<u8>,
     /// Per face: global edge indices of its three edges.
     face_edges: Vec<[usize; 3]>,
     /// Per face: σ_{f,e} = ±1, the orientation of each edge in the face.
@@ -170,6 +173,7 @@ impl KoiterShell {
         let angle_base = 3 * mesh.num_vertices();
         let director = operator.director().is_some();
         let mut opposite_slots = Vec::with_capacity(mesh.num_faces());
+        let mut vertex_slots = Vec::with_capacity(mesh.num_faces());
         let mut edge_signs = Vec::with_capacity(mesh.num_faces());
         let mut dof_offsets = Vec::with_capacity(mesh.num_faces() + 1);
         let mut dofs = Vec::with_capacity(21 * mesh.num_faces());
@@ -206,6 +210,7 @@ impl KoiterShell {
                 dofs.extend(edges.map(|edge| angle_base + edge));
             }
             opposite_slots.push(slots);
+            vertex_slots.push(3 + count as u8);
             edge_signs.push(std::array::from_fn(|e| {
                 edge_sign(face[(e + 1) % 3], face[(e + 2) % 3])
             }));
@@ -218,6 +223,7 @@ impl KoiterShell {
             num_vertices: mesh.num_vertices(),
             num_edges: topology.edges().len(),
             opposite_slots,
+            vertex_slots,
             face_edges: topology.face_edges().to_vec(),
             edge_signs,
             dof_offsets,
@@ -297,10 +303,10 @@ impl KoiterShell {
         match full {
             0..9 => Some(full),
             9..ANGLES => slots[full / 3 - 3].map(|s| 3 * usize::from(s) + full % 3),
-            _ => self.operator.director().map(|_| {
-                let vertex_slots = slots.iter().flatten().map(|&s| usize::from(s) + 1).max();
-                3 * vertex_slots.unwrap_or(3) + full - ANGLES
-            }),
+            _ => self
+                .operator
+                .director()
+                .map(|_| 3 * usize::from(self.vertex_slots[f]) + full - ANGLES),
         }
     }
 

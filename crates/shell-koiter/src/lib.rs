@@ -25,6 +25,8 @@
 //!   [`ShapeOperator`].
 //! - [`benchmark`]: the performance cases of the energy (assembly
 //!   throughput, one Newton iteration), for the bench and `dreb bench shell`.
+//! - [`disk_to_sphere`]: shape descriptors of the disk grown into a sphere
+//!   (interior curvature, the rim against the fitted sphere).
 //! - [`diffusion`]: moisture or heat diffusion through the thickness and along
 //!   the sheet (thesis eqs. 2.4–2.5).
 //!
@@ -44,6 +46,7 @@
 pub mod benchmark;
 mod checks;
 pub mod diffusion;
+pub mod disk_to_sphere;
 pub mod dynamics;
 pub mod environment;
 pub mod error;

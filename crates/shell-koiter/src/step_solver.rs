@@ -4,10 +4,11 @@
 
 use std::num::NonZeroUsize;
 
+use geom_common::assembly::HessianPattern;
 use geom_common::lbfgs::{InitialScaling, Lbfgs, LbfgsOptions};
 use geom_common::newton::{Newton, NewtonOptions, NewtonReport, Objective};
 
-use crate::error::Result;
+use crate::error::{Result, ShellError};
 
 /// Which method minimises the incremental potential.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -26,47 +27,84 @@ pub enum StepSolver {
     },
 }
 
-/// The solvers of a simulation: Newton (always built, as its symbolic
-/// factorisation is) and, on first use, L-BFGS.
+/// The minimiser of a simulation, built once for its pattern: Newton with
+/// its symbolic factorisation, or L-BFGS (no factorisation at all).
 #[derive(Debug)]
-pub(crate) struct StepSolvers {
-    pub newton: Newton,
-    lbfgs: Option<Lbfgs>,
+pub(crate) enum StepMinimizer {
+    Newton(Box<Newton>),
+    Lbfgs {
+        lbfgs: Box<Lbfgs>,
+        max_iterations: usize,
+    },
 }
 
-impl StepSolvers {
-    pub fn new(newton: Newton) -> Self {
-        Self {
-            newton,
-            lbfgs: None,
-        }
+impl StepMinimizer {
+    /// The minimiser `solver` selects, for objectives on `pattern`.
+    pub fn try_new(solver: StepSolver, pattern: &HessianPattern) -> Result<Self> {
+        Ok(match solver {
+            StepSolver::Newton => Self::Newton(Box::new(Newton::new(pattern)?)),
+            StepSolver::Lbfgs {
+                memory,
+                max_iterations,
+            } => Self::Lbfgs {
+                lbfgs: Box::new(Lbfgs::new(pattern, memory)),
+                max_iterations,
+            },
+        })
     }
 
-    /// Minimises `objective` from `x` with `solver`, in Newton's report
-    /// shape.
+    /// Minimises `objective` from `x`, in Newton's report shape. L-BFGS
+    /// failures that Newton shares (no converged iterate, no acceptable
+    /// step) come back as the L-BFGS variants of [`ShellError`].
     pub fn minimize<O: Objective + ?Sized>(
         &mut self,
-        solver: StepSolver,
         objective: &mut O,
         x: &mut [f64],
         newton: &NewtonOptions,
     ) -> Result<NewtonReport> {
-        match solver {
-            StepSolver::Newton => Ok(self.newton.minimize(objective, x, newton)?),
-            StepSolver::Lbfgs {
-                memory,
+        match self {
+            Self::Newton(solver) => Ok(solver.minimize(objective, x, newton)?),
+            Self::Lbfgs {
+                lbfgs,
                 max_iterations,
             } => {
-                let lbfgs = match &mut self.lbfgs {
-                    Some(l) if l.memory() == memory.get() => l,
-                    slot => slot.insert(Lbfgs::new(objective.pattern(), memory)),
-                };
+                let memory = NonZeroUsize::new(lbfgs.memory()).expect("memory is non-zero");
                 let options = LbfgsOptions {
                     scaling: InitialScaling::HessianDiagonal,
-                    ..LbfgsOptions::from_newton(newton, memory, max_iterations)
+                    ..LbfgsOptions::from_newton(newton, memory, *max_iterations)
                 };
-                Ok(lbfgs.minimize(objective, x, &options)?.into())
+                lbfgs
+                    .minimize(objective, x, &options)
+                    .map(Into::into)
+                    .map_err(lbfgs_error)
             }
         }
+    }
+}
+
+/// Names L-BFGS in the errors whose shared variants say "Newton".
+fn lbfgs_error(e: geom_common::Error) -> ShellError {
+    match e {
+        geom_common::Error::NotConverged {
+            iterations,
+            gradient_norm,
+            tolerance,
+        } => ShellError::LbfgsNotConverged {
+            iterations,
+            gradient_norm,
+            tolerance,
+        },
+        geom_common::Error::LineSearchFailed {
+            iteration,
+            steps,
+            energy,
+            gradient_norm,
+        } => ShellError::LbfgsLineSearchFailed {
+            iteration,
+            steps,
+            energy,
+            gradient_norm,
+        },
+        other => other.into(),
     }
 }

@@ -25,16 +25,17 @@ use geom_common::{TriMesh, io};
 use nalgebra::{Vector2, Vector3};
 use rand::{Rng, SeedableRng};
 use serde_json::{Value, json};
+use shell_koiter::disk_to_sphere::DiskToSphereShape;
 use shell_koiter::dynamics::{ShellOptions, ShellSimulation, StepReport};
 use shell_koiter::environment::EnvironmentalShell;
 use shell_koiter::ground::GroundPlane;
 use shell_koiter::growth::{self, RadialMetric, RestForms, StereographicSphere};
-use shell_koiter::rest_state::rest_forms_of;
 use shell_koiter::{KoiterShell, StVK};
 
 use crate::progress::Progress;
 use crate::recording::{Interrupt, MESH_PATH, Recording};
 use crate::scene::ShellScene;
+use crate::scene::MeshSource;
 use crate::scene::shell::{RestSpec, SolveMode};
 
 /// Default symmetry-breaking amplitude for rest-flat shells, relative to the
@@ -480,26 +481,49 @@ fn analysis(scene: &ShellScene, rest: &TriMesh, deformed: &TriMesh) -> Value {
             json!({ "exact": "cylinder", "radius": radius, "rms_distance": rms, "max_distance": max })
         }
         RestSpec::Sphere { radius } => {
-            // Mean curvature tr(a⁻¹b)/2 over faces whose rest centroid lies
-            // within half the disk's radius, away from the flared rim.
-            let (a, b) = rest_forms_of(deformed, scene.normals);
-            let rim = x0.iter().map(|p| p.xy().norm()).fold(0.0, f64::max);
-            let (mut sum, mut count) = (0.0, 0usize);
-            for (f, face) in rest.faces().iter().enumerate() {
-                let c = face.iter().map(|&v| x0[v]).sum::<Vector3<f64>>() / 3.0;
-                if c.xy().norm() > 0.5 * rim {
-                    continue;
-                }
-                sum += 0.5 * (a[f].try_inverse().expect("non-degenerate") * b[f]).trace();
-                count += 1;
-            }
-            let mean = sum / count.max(1) as f64;
+            // Interior (rest radius < ½ rim) against 1/R, and the rim against
+            // the sphere fitted to the interior; bands follow a ring mesh.
+            let bands = match &scene.mesh {
+                MeshSource::Disk { rings, .. } => *rings,
+                _ => 10,
+            };
+            let s = match DiskToSphereShape::measure(
+                rest,
+                deformed.positions(),
+                scene.normals,
+                bands,
+            ) {
+                Ok(s) => s,
+                Err(e) => return json!({ "exact": "sphere", "error": e.to_string() }),
+            };
+            let band = |b: &shell_koiter::disk_to_sphere::Band| {
+                json!({
+                    "rest_radius": b.rest_radius,
+                    "count": b.count,
+                    "mean": b.value,
+                    "radial_curvature": b.radial_curvature,
+                    "circumferential_curvature": b.circumferential_curvature,
+                })
+            };
             json!({
                 "exact": "sphere",
                 "radius": radius,
-                "interior_mean_curvature": mean,
-                "interior_mean_curvature_times_radius": mean * radius,
-                "interior_faces": count,
+                "interior_mean_curvature": s.interior_mean_curvature,
+                "interior_mean_curvature_times_radius": s.interior_mean_curvature * radius,
+                "interior_radial_curvature": s.interior_radial_curvature,
+                "interior_circumferential_curvature": s.interior_circumferential_curvature,
+                "interior_faces": s.interior_faces,
+                "rim_mean_curvature": s.rim_mean_curvature,
+                "rim_radial_curvature": s.rim_radial_curvature,
+                "rim_circumferential_curvature": s.rim_circumferential_curvature,
+                "rim_faces": s.rim_faces,
+                "fitted_sphere_centre": s.sphere_centre.as_slice(),
+                "fitted_sphere_radius": s.sphere_radius,
+                "interior_rms_deviation": s.interior_rms_deviation,
+                "rim_deviation": s.rim_deviation,
+                "rim_deviation_range": s.rim_deviation_range,
+                "vertex_bands_deviation": s.vertex_bands.iter().map(band).collect::<Vec<_>>(),
+                "face_bands_curvature": s.face_bands.iter().map(band).collect::<Vec<_>>(),
             })
         }
         RestSpec::Radial { gaussian_curvature } => {

@@ -4,6 +4,7 @@
 use geom_common::TriMesh;
 use geom_common::generators::{self, DiagonalPattern};
 use nalgebra::{Matrix2, Vector3};
+use shell_koiter::disk_to_sphere::DiskToSphereShape;
 use shell_koiter::dynamics::{ShellOptions, ShellSimulation, lumped_masses};
 use shell_koiter::growth::{RestForms, RestInterpolation, StereographicSphere};
 use shell_koiter::rest_state::rest_forms_of;
@@ -222,36 +223,11 @@ fn a_pinned_sheet_falls_under_gravity_and_damping_dissipates() {
     );
 }
 
-/// Mean curvature ½ tr(a⁻¹b) of the faces whose rest centroid lies within
-/// half the disk's radius (the averaged operator's b, as `dreb run` reports
-/// it).
-fn interior_mean_curvature(rest: &TriMesh, x: &[f64]) -> f64 {
-    let mut shape = rest.clone();
-    shape
-        .set_positions(
-            x.chunks_exact(3)
-                .map(|c| Vector3::new(c[0], c[1], c[2]))
-                .collect(),
-        )
-        .unwrap();
-    let (a, b) = rest_forms_of(&shape, NORMALS);
-    let x0 = rest.positions();
-    let (mut sum, mut count) = (0.0, 0);
-    for (f, face) in rest.faces().iter().enumerate() {
-        let c = face.iter().map(|&v| x0[v]).sum::<Vector3<f64>>() / 3.0;
-        if c.xy().norm() < 0.5 {
-            sum += 0.5 * (a[f].try_inverse().unwrap() * b[f]).trace();
-            count += 1;
-        }
-    }
-    sum / count as f64
-}
-
 /// The unit disk with `rings` rings grown into the sphere of radius ¼
 /// (thesis §2.7.1) by static continuation: `stages` static solves along the
 /// ramp from the flat disk's rest forms, each from the last. Returns the
-/// interior mean curvature at the end.
-fn disk_to_sphere_static(rings: usize, how: RestInterpolation, stages: usize) -> f64 {
+/// shape descriptors at the end.
+fn disk_to_sphere_static(rings: usize, how: RestInterpolation, stages: usize) -> DiskToSphereShape {
     let mesh = generators::disk(1.0, rings).unwrap();
     let n = mesh.num_faces();
     let start = RestForms::no_growth(&mesh, NORMALS).unwrap();
@@ -283,26 +259,57 @@ fn disk_to_sphere_static(rings: usize, how: RestInterpolation, stages: usize) ->
         sim.solve_static()
             .unwrap_or_else(|e| panic!("stage {k}: {e}"));
     }
-    interior_mean_curvature(&mesh, sim.positions())
+    let x: Vec<Vector3<f64>> = sim
+        .positions()
+        .chunks_exact(3)
+        .map(|c| Vector3::new(c[0], c[1], c[2]))
+        .collect();
+    DiskToSphereShape::measure(&mesh, &x, NORMALS, rings).unwrap()
 }
 
 #[test]
 fn disk_grows_into_a_sphere() {
-    // 8 rings (217 vertices), 20 stages of the log-metric ramp: measured
-    // H = 4.431, H·R = 1.108 (the interior mean curvature rises smoothly
-    // with the ramp, 0.82 at w = 0.05, 2.74 at 0.5, 3.72 at 0.8). Tolerance:
-    // H·R within 15 % of 1 on this coarse mesh, whose edges at the centre
-    // grow to the length R.
-    let h = disk_to_sphere_static(8, RestInterpolation::Log, 20);
+    // 8 rings (217 vertices), 5 stages of the log-metric ramp. Measured:
+    // interior H = 4.431 (H·R = 1.108), the same equilibrium as with 20
+    // stages (H equal to 1e-8; 2 stages end on another branch with
+    // H = 3.23). Tolerance: H·R within 15 % of 1 on this coarse mesh, whose
+    // edges at the centre grow to the length R.
+    let shape = disk_to_sphere_static(8, RestInterpolation::Log, 5);
+    let h = shape.interior_mean_curvature;
     assert!((h * 0.25 - 1.0).abs() < 0.15, "H = {h}");
+    // The interior lies on a sphere of radius R: fitted radius measured
+    // 0.2497 (asserted within 1 % of R), rms distance 0.0027 (1.1 % of R,
+    // asserted below 2 %).
+    assert!(
+        (shape.sphere_radius / 0.25 - 1.0).abs() < 0.01,
+        "{shape:#?}"
+    );
+    assert!(shape.interior_rms_deviation < 0.02 * 0.25, "{shape:#?}");
+    // The rim stands outside that sphere, every vertex of it (measured
+    // 0.0099 to 0.0107, 4 % of R; asserted: all outside, by less than 10 %
+    // of R). The prescribed forms are those of the sphere itself, so the
+    // continuum minimiser has no flare: this one is the discretisation's and
+    // shrinks about as h² (0.67 % of R at 20 rings, 0.16 % at 40; see
+    // docs/shell.md), always outward.
+    let [lowest, highest] = shape.rim_deviation_range;
+    assert!(
+        lowest > 0.0,
+        "a rim vertex lies inside the sphere: {shape:#?}"
+    );
+    assert!(highest < 0.1 * 0.25, "{shape:#?}");
 }
 
 #[test]
 #[ignore = "full resolution (40 rings, 4921 vertices), minutes in release"]
 fn disk_grows_into_a_sphere_at_full_resolution() {
-    // The scene's resolution: measured H = 4.023, H·R = 1.0057 (reported in
-    // docs/shell.md). Tolerance: 3 % of 1/R.
-    let h = disk_to_sphere_static(40, RestInterpolation::Log, 20);
-    println!("40 rings: H = {h}, H·R = {}", h * 0.25);
+    // The scene's resolution: measured H = 4.023, H·R = 1.0057, with 20
+    // stages and with 5 (reported in docs/shell.md). Tolerance: 3 % of 1/R.
+    // The rim: 3.5e-4 to 4.4e-4 outside the fitted sphere (0.18 % of R),
+    // asserted outside and within 1 % of R.
+    let shape = disk_to_sphere_static(40, RestInterpolation::Log, 5);
+    println!("{shape:#?}");
+    let h = shape.interior_mean_curvature;
     assert!((h * 0.25 - 1.0).abs() < 0.03, "H = {h}");
+    let [lowest, highest] = shape.rim_deviation_range;
+    assert!(lowest > 0.0 && highest < 0.01 * 0.25, "{shape:#?}");
 }

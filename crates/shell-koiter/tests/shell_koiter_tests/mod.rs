@@ -2,6 +2,7 @@ mod determinism;
 mod diffusion;
 mod diffusion_mass;
 mod director;
+mod disk_to_sphere;
 mod dynamics;
 mod environment;
 mod ground;

@@ -8,7 +8,7 @@ use geom_common::generators::{self, DiagonalPattern};
 use nalgebra::{Matrix2, Vector3};
 use shell_koiter::dynamics::{ShellOptions, ShellSimulation};
 use shell_koiter::step_solver::StepSolver;
-use shell_koiter::{KoiterShell, MidEdgeNormals, ShellRestState, StVK};
+use shell_koiter::{KoiterShell, MidEdgeNormals, ShellError, ShellRestState, StVK};
 
 const LBFGS: StepSolver = StepSolver::Lbfgs {
     memory: NonZeroUsize::new(20).unwrap(),
@@ -106,4 +106,50 @@ fn lbfgs_time_steps_follow_newtons() {
     let moved = max_difference(newton.positions(), &newton.mesh().flat_positions());
     assert!(moved > 1e-3, "the plate moved by {moved}");
     assert!(diff < 1e-6 * moved, "difference {diff:e}");
+}
+
+#[test]
+fn lbfgs_failures_name_lbfgs() {
+    let few = StepSolver::Lbfgs {
+        memory: NonZeroUsize::new(5).unwrap(),
+        max_iterations: 3,
+    };
+    let mut sim = simulation(few, -9.81);
+    let err = sim.solve_static().unwrap_err();
+    assert!(
+        matches!(err, ShellError::LbfgsNotConverged { iterations: 3, .. }),
+        "{err:?}"
+    );
+    let message = err.to_string();
+    assert!(
+        message.starts_with("L-BFGS did not converge in 3 iterations"),
+        "{message}"
+    );
+    assert!(!message.contains("Newton"), "{message}");
+    // A failed L-BFGS time step is halved like a failed Newton step, and the
+    // last failure keeps its L-BFGS variant; the state is left untouched.
+    let (mesh, rest, pinned) = clamped_square(1.0);
+    let energy = KoiterShell::new(&mesh, rest, MidEdgeNormals::AreaWeighted);
+    let options = ShellOptions {
+        solver: few,
+        gravity: Vector3::new(0.0, 0.0, -9.81),
+        max_step_halvings: 2,
+        step_relative_tolerance: 1e-12,
+        newton: geom_common::newton::NewtonOptions {
+            gradient_tolerance: 1e-14,
+            ..Default::default()
+        },
+        ..ShellOptions::default()
+    };
+    let initial = mesh.flat_positions();
+    let mut sim =
+        ShellSimulation::try_new(mesh, energy, initial.clone(), &pinned, options).unwrap();
+    let err = sim.step(1e-2).unwrap_err();
+    assert!(err.is_solver_failure());
+    assert!(
+        matches!(err, ShellError::LbfgsNotConverged { .. }),
+        "{err:?}"
+    );
+    assert_eq!(sim.positions(), &initial[..]);
+    assert_eq!(sim.time(), 0.0);
 }
