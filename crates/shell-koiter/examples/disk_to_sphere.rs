@@ -5,7 +5,8 @@
 //!
 //! `cargo run --release -p shell-koiter --example disk_to_sphere -- static
 //! RINGS STAGES [GRADIENT_TOL]` or `… -- dynamic RINGS VISCOSITY DT DURATION HALVINGS
-//! RAMP_TIME` prints one JSON line per stage or per 0.05 s of simulated time,
+//! RAMP_TIME [SWITCH_TIME VISCOSITY_AFTER]` (a damping schedule: the
+//! viscosity changes at SWITCH_TIME) prints one JSON line per stage or per 0.05 s of simulated time,
 //! then the descriptors. Material and solver settings are the scene's
 //! (h = 0.01, E = 1e5, ν = 0.3, ρ = 1000, PSD projection, ‖∇‖ < 1e-6, at most
 //! 300 Newton iterations).
@@ -80,10 +81,21 @@ fn main() -> shell_koiter::Result<()> {
             arg(&args, 4, "DURATION"),
             arg(&args, 6, "RAMP_TIME"),
         );
+        let switch: Option<(f64, f64)> = (args.len() > 8).then(|| {
+            (
+                arg(&args, 7, "SWITCH_TIME"),
+                arg::<f64>(&args, 8, "VISCOSITY_AFTER") / YOUNG,
+            )
+        });
         let steps = (duration / dt).round() as usize;
         let every = ((0.05 / dt).round() as usize).max(1);
         let mut result = Ok(());
         for k in 1..=steps {
+            if let Some((at, tau)) = switch
+                && sim.time() >= at
+            {
+                sim.set_damping_time(tau)?;
+            }
             let report = match sim.step_with(dt, |sim, t| {
                 sim.set_rest_state(rest_at(t / ramp)?, true);
                 Ok(())

@@ -251,6 +251,24 @@ impl ShellSimulation {
         self.elastic.set_rest_state(rest);
     }
 
+    /// Changes the Kelvin–Voigt relaxation time η/E
+    /// ([`ShellOptions::damping_time`]) from the next step on: a damping
+    /// schedule, heavy while a shell closes and light as it settles.
+    ///
+    /// Fails with [`ShellError::InvalidParameter`] if `tau` is negative or
+    /// not finite.
+    pub fn set_damping_time(&mut self, tau: f64) -> Result<()> {
+        if !(tau.is_finite() && tau >= 0.0) {
+            return Err(ShellError::InvalidParameter {
+                name: "damping_time".into(),
+                value: tau,
+                reason: "must be finite and non-negative",
+            });
+        }
+        self.options.damping_time = tau;
+        Ok(())
+    }
+
     /// One implicit Euler step of length `dt` (halved and retried on failure
     /// up to [`ShellOptions::max_step_halvings`] times).
     pub fn step(&mut self, dt: f64) -> Result<StepReport> {

@@ -34,8 +34,8 @@ use shell_koiter::{KoiterShell, StVK};
 
 use crate::progress::Progress;
 use crate::recording::{Interrupt, MESH_PATH, Recording};
-use crate::scene::ShellScene;
 use crate::scene::MeshSource;
+use crate::scene::ShellScene;
 use crate::scene::shell::{RestSpec, SolveMode};
 
 /// Default symmetry-breaking amplitude for rest-flat shells, relative to the

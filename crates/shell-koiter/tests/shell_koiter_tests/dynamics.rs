@@ -173,6 +173,52 @@ fn lumped_masses_add_up_to_the_total_mass() {
 }
 
 #[test]
+fn a_damping_schedule_switches_between_steps() {
+    // Damping switched on after 5 undamped steps gives, bit for bit, the run
+    // whose damping is switched on by the same call; the first 5 steps match
+    // an undamped run and the next 5 differ from it.
+    let mesh = square(4);
+    let rest = ShellRestState::from_rest_mesh(&mesh, NORMALS, 0.01, StVK::new(1e5, 0.3)).unwrap();
+    let pinned: Vec<usize> = (0..=4).collect();
+    let sim = |tau: f64| {
+        let options = ShellOptions {
+            density: 100.0,
+            gravity: Vector3::new(0.0, 0.0, -9.81),
+            damping_time: tau,
+            ..ShellOptions::default()
+        };
+        let energy = KoiterShell::new(&mesh, rest.clone(), NORMALS);
+        ShellSimulation::try_new(
+            mesh.clone(),
+            energy,
+            mesh.flat_positions(),
+            &pinned,
+            options,
+        )
+        .unwrap()
+    };
+    let (mut undamped, mut scheduled) = (sim(0.0), sim(0.0));
+    for _ in 0..5 {
+        undamped.step(1e-2).unwrap();
+        scheduled.step(1e-2).unwrap();
+    }
+    assert_eq!(undamped.positions(), scheduled.positions());
+    scheduled.set_damping_time(0.05).unwrap();
+    let kinetic = |s: &mut ShellSimulation| (0..5).map(|_| s.step(1e-2).unwrap().kinetic).last();
+    let (free, damped) = (
+        kinetic(&mut undamped).unwrap(),
+        kinetic(&mut scheduled).unwrap(),
+    );
+    assert!(damped < free, "damping removes energy: {damped} vs {free}");
+    for bad in [-1.0, f64::NAN, f64::INFINITY] {
+        assert!(matches!(
+            scheduled.set_damping_time(bad),
+            Err(shell_koiter::ShellError::InvalidParameter { .. })
+        ));
+    }
+}
+
+#[test]
 fn a_pinned_sheet_falls_under_gravity_and_damping_dissipates() {
     let mesh = square(6);
     let rest = ShellRestState::from_rest_mesh(&mesh, NORMALS, 0.01, StVK::new(1e5, 0.3)).unwrap();
