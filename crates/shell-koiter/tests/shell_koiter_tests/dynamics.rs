@@ -174,9 +174,9 @@ fn lumped_masses_add_up_to_the_total_mass() {
 
 #[test]
 fn a_damping_schedule_switches_between_steps() {
-    // Damping switched on after 5 undamped steps gives, bit for bit, the run
-    // whose damping is switched on by the same call; the first 5 steps match
-    // an undamped run and the next 5 differ from it.
+    // Damping switched on after 5 undamped steps: the first 5 steps match an
+    // undamped run and the next 5 differ from it; a run built damped, with
+    // damping switched off for 5 steps and back on, matches bit for bit.
     let mesh = square(4);
     let rest = ShellRestState::from_rest_mesh(&mesh, NORMALS, 0.01, StVK::new(1e5, 0.3)).unwrap();
     let pinned: Vec<usize> = (0..=4).collect();
@@ -197,19 +197,25 @@ fn a_damping_schedule_switches_between_steps() {
         )
         .unwrap()
     };
-    let (mut undamped, mut scheduled) = (sim(0.0), sim(0.0));
-    for _ in 0..5 {
-        undamped.step(1e-2).unwrap();
-        scheduled.step(1e-2).unwrap();
+    let steps = |s: &mut ShellSimulation| {
+        for _ in 0..5 {
+            s.step(1e-2).unwrap();
+        }
+    };
+    let (mut undamped, mut scheduled, mut off_and_on) = (sim(0.0), sim(0.0), sim(0.05));
+    off_and_on.set_damping_time(0.0).unwrap();
+    for s in [&mut undamped, &mut scheduled, &mut off_and_on] {
+        steps(s);
     }
     assert_eq!(undamped.positions(), scheduled.positions());
+    assert_eq!(undamped.positions(), off_and_on.positions());
     scheduled.set_damping_time(0.05).unwrap();
-    let kinetic = |s: &mut ShellSimulation| (0..5).map(|_| s.step(1e-2).unwrap().kinetic).last();
-    let (free, damped) = (
-        kinetic(&mut undamped).unwrap(),
-        kinetic(&mut scheduled).unwrap(),
-    );
-    assert!(damped < free, "damping removes energy: {damped} vs {free}");
+    off_and_on.set_damping_time(0.05).unwrap();
+    for s in [&mut undamped, &mut scheduled, &mut off_and_on] {
+        steps(s);
+    }
+    assert_ne!(undamped.positions(), scheduled.positions());
+    assert_eq!(scheduled.positions(), off_and_on.positions());
     for bad in [-1.0, f64::NAN, f64::INFINITY] {
         assert!(matches!(
             scheduled.set_damping_time(bad),
