@@ -158,8 +158,9 @@ fn drape_stays_outside_the_ball_and_falls() {
 
 #[test]
 fn cylinder_crush_closes_the_plates_within_tolerance() {
-    // Ten steps of a 16 × 9 tube at tolerance 0.01 (at the scene's 10⁻³ the
-    // projection stalls at step 1, at 0.01 at step 15: docs/isometry.md).
+    // Ten steps of a 16 × 9 tube at tolerance 0.01, with the scene's deviator
+    // pair (a full run at 10⁻³ needs the fallback every step once the tube
+    // buckles: docs/isometry.md).
     let dir = tempfile::tempdir().unwrap();
     let report = run_scene(
         "cylinder_crush",
