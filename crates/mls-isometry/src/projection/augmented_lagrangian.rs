@@ -18,6 +18,8 @@
 
 use geom_common::assembly::{Assembler, ElementEnergy, HessianPattern, PsdProjection};
 use geom_common::newton::{Newton, NewtonOptions, Objective};
+use std::cell::RefCell;
+
 use nalgebra::{DMatrixViewMut, Vector3};
 
 use super::Layout;
@@ -43,18 +45,39 @@ struct GroupPenalty<'a> {
     rho: f64,
 }
 
+/// Per-thread workspace of one group: values, local Jacobian, weights.
+#[derive(Default)]
+struct Local {
+    values: Vec<f64>,
+    jacobian: Vec<f64>,
+    weights: Vec<f64>,
+}
+
+thread_local! {
+    static LOCAL: RefCell<Local> = RefCell::new(Local::default());
+}
+
 impl GroupPenalty<'_> {
-    /// Values, local Jacobian and weights `w = μ + ρC` of group `e`.
-    fn local(&self, e: usize) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+    /// Calls `f` with the values `C`, the local Jacobian and the weights
+    /// `w = μ + ρC` of group `e` (workspaces reused per thread).
+    fn with_local<R>(&self, e: usize, f: impl FnOnce(&[f64], &[f64], &[f64]) -> R) -> R {
         let gr = self.layout.groups[e];
         let rows = self.layout.rows[e];
         let n = self.layout.group_nodes(e).len();
-        let mut c = vec![0.0; rows];
-        let mut jac = vec![0.0; rows * 3 * n];
-        self.sets[gr.set].evaluate(gr.group, &self.y, &mut c, &mut jac);
-        let mu = &self.mu[self.layout.row_base[e]..self.layout.row_base[e + 1]];
-        let w = c.iter().zip(mu).map(|(c, m)| m + self.rho * c).collect();
-        (c, jac, w)
+        LOCAL.with_borrow_mut(|local| {
+            let Local {
+                values,
+                jacobian,
+                weights,
+            } = local;
+            values.resize(rows, 0.0);
+            jacobian.resize(rows * 3 * n, 0.0);
+            self.sets[gr.set].evaluate(gr.group, &self.y, values, jacobian);
+            let mu = &self.mu[self.layout.row_base[e]..self.layout.row_base[e + 1]];
+            weights.clear();
+            weights.extend(values.iter().zip(mu).map(|(c, m)| m + self.rho * c));
+            f(values, jacobian, weights)
+        })
     }
 }
 
@@ -68,37 +91,40 @@ impl ElementEnergy for GroupPenalty<'_> {
     }
 
     fn element_value(&self, e: usize, _x_e: &[f64]) -> f64 {
-        let (c, _, _) = self.local(e);
-        let mu = &self.mu[self.layout.row_base[e]..self.layout.row_base[e + 1]];
-        c.iter()
-            .zip(mu)
-            .map(|(c, m)| m * c + 0.5 * self.rho * c * c)
-            .sum()
+        self.with_local(e, |c, _, w| {
+            // μ C + (ρ/2) C² = (w − (ρ/2) C) C.
+            c.iter()
+                .zip(w)
+                .map(|(c, w)| (w - 0.5 * self.rho * c) * c)
+                .sum()
+        })
     }
 
     fn element_gradient_into(&self, e: usize, _x_e: &[f64], grad: &mut [f64]) {
-        let (_, jac, w) = self.local(e);
-        let m = grad.len();
-        for (r, wr) in w.iter().enumerate() {
-            for (g, j) in grad.iter_mut().zip(&jac[r * m..(r + 1) * m]) {
-                *g += wr * j;
+        self.with_local(e, |_, jac, w| {
+            let m = grad.len();
+            for (r, wr) in w.iter().enumerate() {
+                for (g, j) in grad.iter_mut().zip(&jac[r * m..(r + 1) * m]) {
+                    *g += wr * j;
+                }
             }
-        }
+        });
     }
 
     fn element_hessian_into(&self, e: usize, _x_e: &[f64], mut hess: DMatrixViewMut<'_, f64>) {
-        let (_, jac, w) = self.local(e);
         let gr = self.layout.groups[e];
-        self.sets[gr.set].hessian(gr.group, &self.y, &w, hess.as_view_mut());
-        let m = hess.nrows();
-        for r in 0..w.len() {
-            let row = &jac[r * m..(r + 1) * m];
-            for b in 0..m {
-                for a in 0..m {
-                    hess[(a, b)] += self.rho * row[a] * row[b];
+        self.with_local(e, |_, jac, w| {
+            self.sets[gr.set].hessian(gr.group, &self.y, w, hess.as_view_mut());
+            let m = hess.nrows();
+            for r in 0..w.len() {
+                let row = &jac[r * m..(r + 1) * m];
+                for b in 0..m {
+                    for a in 0..m {
+                        hess[(a, b)] += self.rho * row[a] * row[b];
+                    }
                 }
             }
-        }
+        });
     }
 }
 
