@@ -38,8 +38,8 @@ struct GroupPenalty<'a> {
     sets: &'a [&'a dyn ConstraintSet],
     layout: &'a Layout,
     /// Per group, the three DOFs of each node.
-    dof_off: Vec<usize>,
-    dofs: Vec<usize>,
+    dof_off: &'a [usize],
+    dofs: &'a [usize],
     y: Vec<Vector3<f64>>,
     mu: Vec<f64>,
     rho: f64,
@@ -131,7 +131,7 @@ impl ElementEnergy for GroupPenalty<'_> {
 /// `Φ` as a Newton objective over the flattened positions.
 struct Merit<'a> {
     penalty: GroupPenalty<'a>,
-    assembler: Assembler,
+    assembler: &'a mut Assembler,
     x0: &'a [Vector3<f64>],
     masses: &'a [f64],
 }
@@ -181,17 +181,18 @@ impl Objective for Merit<'_> {
     }
 }
 
-/// The fallback's Hessian pattern (one block per group on its free samples)
-/// with Newton's symbolic factorisation, built once per [`Layout`].
+/// The fallback's assembler on its Hessian pattern (one block per group on
+/// its free samples) and Newton's symbolic factorisation, built once per
+/// layout.
 pub(super) struct FallbackSystem {
     dof_off: Vec<usize>,
     dofs: Vec<usize>,
-    pattern: HessianPattern,
+    assembler: Assembler,
     newton: Newton,
 }
 
 impl FallbackSystem {
-    fn new(layout: &Layout, sets: &[&dyn ConstraintSet]) -> Result<Self> {
+    pub(super) fn new(layout: &Layout, sets: &[&dyn ConstraintSet]) -> Result<Self> {
         let n = layout.free.len();
         let mut dof_off = vec![0];
         let mut dofs = Vec::new();
@@ -207,8 +208,8 @@ impl FallbackSystem {
         let shape = GroupPenalty {
             sets,
             layout,
-            dof_off,
-            dofs,
+            dof_off: &dof_off,
+            dofs: &dofs,
             y: Vec::new(),
             mu: Vec::new(),
             rho: 0.0,
@@ -216,9 +217,9 @@ impl FallbackSystem {
         let pattern = HessianPattern::with_removed_dofs(&shape, 3 * n, &removed);
         let newton = Newton::new(&pattern)?;
         Ok(Self {
-            dof_off: shape.dof_off,
-            dofs: shape.dofs,
-            pattern,
+            dof_off,
+            dofs,
+            assembler: Assembler::new(pattern),
             newton,
         })
     }
@@ -226,40 +227,10 @@ impl FallbackSystem {
 
 /// Runs the fallback on `x` (the Fast Projections iterate on entry) towards
 /// the projection of `x0`, from penalty `rho`, for at most `max_outer`
-/// multiplier updates. Returns the final violation, the worst group and the
-/// Newton iterations done.
+/// multiplier updates, with `system` built for `layout`. Returns the final
+/// violation, the worst group and the Newton iterations done.
 #[allow(clippy::too_many_arguments)]
 pub(super) fn project(
-    layout: &mut Layout,
-    sets: &[&dyn ConstraintSet],
-    x: &mut [Vector3<f64>],
-    x0: &[Vector3<f64>],
-    masses: &[f64],
-    tolerance: f64,
-    max_outer: usize,
-    rho: f64,
-) -> Result<(f64, usize, usize)> {
-    let mut system = match layout.fallback.take() {
-        Some(system) => system,
-        None => FallbackSystem::new(layout, sets)?,
-    };
-    let result = run(
-        &mut system,
-        layout,
-        sets,
-        x,
-        x0,
-        masses,
-        tolerance,
-        max_outer,
-        rho,
-    );
-    layout.fallback = Some(system);
-    result
-}
-
-#[allow(clippy::too_many_arguments)]
-fn run(
     system: &mut FallbackSystem,
     layout: &Layout,
     sets: &[&dyn ConstraintSet],
@@ -270,17 +241,23 @@ fn run(
     max_outer: usize,
     rho: f64,
 ) -> Result<(f64, usize, usize)> {
+    let FallbackSystem {
+        dof_off,
+        dofs,
+        assembler,
+        newton,
+    } = system;
     let mut merit = Merit {
         penalty: GroupPenalty {
             sets,
             layout,
-            dof_off: std::mem::take(&mut system.dof_off),
-            dofs: std::mem::take(&mut system.dofs),
+            dof_off,
+            dofs,
             y: x.to_vec(),
             mu: vec![0.0; layout.num_rows()],
             rho,
         },
-        assembler: Assembler::new(system.pattern.clone()),
+        assembler,
         x0,
         masses,
     };
@@ -294,19 +271,15 @@ fn run(
     let mut iterations = 0;
     let mut values = vec![0.0; layout.num_rows()];
     let mut jacobian = Vec::new();
-    let mut outcome = Ok(());
     let mut previous = f64::INFINITY;
     for _ in 0..max_outer {
-        match system.newton.minimize(&mut merit, &mut flat, &options) {
+        match newton.minimize(&mut merit, &mut flat, &options) {
             Ok(report) => iterations += report.iterations,
             // An inexact subproblem solve is enough for the multiplier
             // update; the last accepted iterate is in `flat`.
             Err(geom_common::Error::NotConverged { .. }) => iterations += INNER_ITERATIONS,
             Err(geom_common::Error::LineSearchFailed { .. }) => iterations += 1,
-            Err(e) => {
-                outcome = Err(e.into());
-                break;
-            }
+            Err(e) => return Err(e.into()),
         }
         for (p, c) in x.iter_mut().zip(flat.chunks_exact(3)) {
             *p = Vector3::new(c[0], c[1], c[2]);
@@ -331,7 +304,5 @@ fn run(
         }
         previous = largest;
     }
-    system.dof_off = std::mem::take(&mut merit.penalty.dof_off);
-    system.dofs = std::mem::take(&mut merit.penalty.dofs);
-    outcome.map(|()| (violation, worst, iterations))
+    Ok((violation, worst, iterations))
 }

@@ -171,8 +171,6 @@ struct Layout {
     diagonal: Vec<usize>,
     cholesky: SparseCholesky,
     free: Vec<bool>,
-    /// The fallback's system, built at its first use.
-    fallback: Option<augmented_lagrangian::FallbackSystem>,
 }
 
 /// Reusable state of the projection: the cached pattern, buffers, and the
@@ -190,6 +188,8 @@ pub struct Projector {
     /// The factor is of a matrix too far from the current one (or of the
     /// fallback's): refactor at the next solve.
     stale: bool,
+    /// The fallback's system for the current layout, built at its first use.
+    fallback: Option<augmented_lagrangian::FallbackSystem>,
 }
 
 impl std::fmt::Debug for Projector {
@@ -358,7 +358,6 @@ impl Layout {
             diagonal,
             cholesky,
             free: free.to_vec(),
-            fallback: None,
         })
     }
 
@@ -791,6 +790,7 @@ impl Projector {
         if !self.layout.as_ref().is_some_and(|l| l.matches(sets, free)) {
             self.layout = Some(Layout::new(sets, free)?);
             self.lambda.clear();
+            self.fallback = None;
         }
         let mut layout = self.layout.take().expect("layout was just set");
         let result = self.project_with(&mut layout, sets, x, masses, free, dt, options, step);
@@ -988,7 +988,15 @@ impl Projector {
         layout.row_diagonal(&self.jacobian, &self.inverse_mass, 1.0, &mut self.shift);
         let mean_diag = self.shift.iter().sum::<f64>() / num_rows.max(1) as f64;
         let rho = 1e3 / mean_diag.max(f64::MIN_POSITIVE);
+        if self.fallback.is_none() {
+            self.fallback = Some(augmented_lagrangian::FallbackSystem::new(layout, sets)?);
+        }
+        let system = self
+            .fallback
+            .as_mut()
+            .expect("the fallback system was just built");
         augmented_lagrangian::project(
+            system,
             layout,
             sets,
             x,
