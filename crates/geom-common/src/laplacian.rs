@@ -13,13 +13,59 @@ use nalgebra::Vector3;
 
 use crate::mesh::TriMesh;
 
+/// A sparse operator on per-vertex (or per-sample) values in compressed
+/// rows, columns sorted within each row: the storage of the cotangent and the
+/// meshless Laplacians, which both dereference to it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LaplacianRows {
+    pub(crate) offsets: Vec<usize>,
+    pub(crate) columns: Vec<usize>,
+    pub(crate) values: Vec<f64>,
+}
+
+impl LaplacianRows {
+    /// Number of rows.
+    pub fn len(&self) -> usize {
+        self.offsets.len() - 1
+    }
+
+    /// Whether there are no rows.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Columns and values of row `i`, columns ascending (the diagonal among
+    /// them); empty for a vertex or sample without neighbours.
+    pub fn row(&self, i: usize) -> (&[usize], &[f64]) {
+        let range = self.offsets[i]..self.offsets[i + 1];
+        (&self.columns[range.clone()], &self.values[range])
+    }
+
+    /// `(L y)ᵢ` for every row.
+    pub fn apply(&self, y: &[Vector3<f64>]) -> Vec<Vector3<f64>> {
+        (0..self.len())
+            .map(|i| {
+                let (cols, vals) = self.row(i);
+                cols.iter().zip(vals).map(|(&c, &v)| y[c] * v).sum()
+            })
+            .collect()
+    }
+}
+
 /// The cotangent Laplacian of a mesh's rest positions in compressed rows;
 /// each row lists its diagonal entry and its edge neighbours, columns sorted.
+/// Its rows, `(L y)ᵢ` and sizes are those of [`LaplacianRows`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct CotanLaplacian {
-    offsets: Vec<usize>,
-    columns: Vec<usize>,
-    values: Vec<f64>,
+    rows: LaplacianRows,
+}
+
+impl std::ops::Deref for CotanLaplacian {
+    type Target = LaplacianRows;
+
+    fn deref(&self) -> &LaplacianRows {
+        &self.rows
+    }
 }
 
 impl CotanLaplacian {
@@ -63,36 +109,12 @@ impl CotanLaplacian {
             offsets.push(columns.len());
         }
         Self {
-            offsets,
-            columns,
-            values,
+            rows: LaplacianRows {
+                offsets,
+                columns,
+                values,
+            },
         }
-    }
-
-    /// Number of rows (= vertices).
-    pub fn len(&self) -> usize {
-        self.offsets.len() - 1
-    }
-
-    /// Whether there are no rows.
-    pub fn is_empty(&self) -> bool {
-        self.len() == 0
-    }
-
-    /// Columns and values of row `i`, columns ascending.
-    pub fn row(&self, i: usize) -> (&[usize], &[f64]) {
-        let range = self.offsets[i]..self.offsets[i + 1];
-        (&self.columns[range.clone()], &self.values[range])
-    }
-
-    /// `(L y)ᵢ` for every vertex.
-    pub fn apply(&self, y: &[Vector3<f64>]) -> Vec<Vector3<f64>> {
-        (0..self.len())
-            .map(|i| {
-                let (cols, vals) = self.row(i);
-                cols.iter().zip(vals).map(|(&c, &v)| y[c] * v).sum()
-            })
-            .collect()
     }
 }
 

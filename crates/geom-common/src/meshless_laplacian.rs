@@ -56,10 +56,11 @@
 //! the fit there is an extrapolation; [`MeshlessLaplacian::is_one_sided`]
 //! lets the caller decide what to do with such rows.
 
-use nalgebra::{SMatrix, SVector, SymmetricEigen, Vector2, Vector3};
+use nalgebra::{SMatrix, SVector, SymmetricEigen, Vector2};
 use rayon::prelude::*;
 
 use crate::error::{Error, Result};
+use crate::laplacian::LaplacianRows;
 use crate::mls::WendlandWeights;
 use crate::tangent_plane::RestCoordinates;
 
@@ -103,9 +104,7 @@ impl Default for MeshlessOptions {
 /// columns sorted (as [`crate::laplacian::CotanLaplacian`]).
 #[derive(Debug, Clone, PartialEq)]
 pub struct MeshlessLaplacian {
-    offsets: Vec<usize>,
-    columns: Vec<usize>,
-    values: Vec<f64>,
+    rows: LaplacianRows,
     one_sided: Vec<bool>,
     conditions: Vec<f64>,
 }
@@ -175,29 +174,14 @@ impl MeshlessLaplacian {
             conditions.push(r.condition);
         }
         Ok(Self {
-            offsets,
-            columns,
-            values,
+            rows: LaplacianRows {
+                offsets,
+                columns,
+                values,
+            },
             one_sided,
             conditions,
         })
-    }
-
-    /// Number of rows (= samples).
-    pub fn len(&self) -> usize {
-        self.offsets.len() - 1
-    }
-
-    /// Whether there are no rows.
-    pub fn is_empty(&self) -> bool {
-        self.len() == 0
-    }
-
-    /// Columns and values of row `i`, columns ascending (the diagonal among
-    /// them). Samples without neighbours have an empty row.
-    pub fn row(&self, i: usize) -> (&[usize], &[f64]) {
-        let range = self.offsets[i]..self.offsets[i + 1];
-        (&self.columns[range.clone()], &self.values[range])
     }
 
     /// Whether sample `i`'s neighbours leave an angular gap of at least π
@@ -211,15 +195,14 @@ impl MeshlessLaplacian {
     pub fn condition(&self, i: usize) -> f64 {
         self.conditions[i]
     }
+}
 
-    /// `(L y)ᵢ ≈ Δy(Xᵢ)` for every sample.
-    pub fn apply(&self, y: &[Vector3<f64>]) -> Vec<Vector3<f64>> {
-        (0..self.len())
-            .map(|i| {
-                let (cols, vals) = self.row(i);
-                cols.iter().zip(vals).map(|(&c, &v)| y[c] * v).sum()
-            })
-            .collect()
+impl std::ops::Deref for MeshlessLaplacian {
+    type Target = LaplacianRows;
+
+    /// The rows; `apply` gives `(L y)ᵢ ≈ Δy(Xᵢ)` for every sample.
+    fn deref(&self) -> &LaplacianRows {
+        &self.rows
     }
 }
 
