@@ -13,8 +13,8 @@ use geom_common::linear_solver::SparseCholesky;
 use nalgebra::Vector3;
 use veo_quasistatic::bar::Bar;
 use veo_quasistatic::{
-    ElasticObject, ForwardOptions, GradientMethod, HessianKind, LameField, Learner,
-    LearningOptions, Loads, ObjectOptions, Observation, Optimizer, Simulator, neo_hookean,
+    ForwardOptions, GradientMethod, HessianKind, LameField, Learner, LearningOptions, Loads,
+    Observation, Optimizer, Simulator, neo_hookean,
 };
 
 struct Setup {
@@ -30,18 +30,8 @@ fn setup(frames: usize) -> Setup {
         .and_then(|s| s.parse().ok())
         .unwrap_or(5.0);
     let bar = Bar::with_spacing(spacing_mm * 1e-3, 0.2, 1).expect("bar");
-    let poisson = vec![bar.poisson; bar.len()];
-    let truth = LameField::from_young_poisson(&bar.young, &poisson).expect("field");
-    let object = ElasticObject::try_new(
-        bar.positions.clone(),
-        truth.clone(),
-        &ObjectOptions::default(),
-    )
-    .expect("object")
-    .with_surface(bar.surface.clone())
-    .expect("surface")
-    .with_fixed(bar.clamped.clone())
-    .expect("clamp");
+    let truth = bar.true_field().expect("field");
+    let object = bar.clamped_object(truth.clone()).expect("object");
     let simulator = Simulator::try_new(object, ForwardOptions::default()).expect("simulator");
     let cases = bar.load_cases().expect("load cases");
     let forces: Vec<Vec<Vector3<f64>>> = cases

@@ -27,8 +27,8 @@ use nalgebra::Vector3;
 use veo_quasistatic::bar::{self, Bar};
 use veo_quasistatic::metrics::table_4_1;
 use veo_quasistatic::{
-    ElasticObject, ForwardOptions, Grouping, LameField, Learner, LearningOptions, Loads,
-    ObjectOptions, Observation, Optimizer, Simulator,
+    ForwardOptions, Grouping, LameField, Learner, LearningOptions, Loads, Observation, Optimizer,
+    Simulator,
 };
 
 struct Args {
@@ -109,14 +109,8 @@ fn parse_args() -> Result<Args, Box<dyn std::error::Error>> {
 /// from case to case; returns the bar's rest positions and the equilibria.
 fn ground_truth(bar: &Bar) -> Result<Vec<Vec<Vector3<f64>>>, Box<dyn std::error::Error>> {
     let n = bar.len();
-    let truth = LameField::from_young_poisson(&bar.young, &vec![bar.poisson; n])?;
-    let object = ElasticObject::try_new(
-        bar.positions.clone(),
-        truth.clone(),
-        &ObjectOptions::default(),
-    )?
-    .with_surface(bar.surface.clone())?
-    .with_fixed(bar.clamped.clone())?;
+    let truth = bar.true_field()?;
+    let object = bar.clamped_object(truth.clone())?;
     let simulator = Simulator::try_new(object, ForwardOptions::default())?;
     let start = Instant::now();
     let mut observed = Vec::with_capacity(bar::NUM_LOAD_CASES);
@@ -149,14 +143,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
 
     let bar = Bar::with_spacing(spacing, 0.2, 1)?;
     let n = bar.len();
-    let truth = LameField::from_young_poisson(&bar.young, &vec![bar.poisson; n])?;
-    let object = ElasticObject::try_new(
-        bar.positions.clone(),
-        truth.clone(),
-        &ObjectOptions::default(),
-    )?
-    .with_surface(bar.surface.clone())?
-    .with_fixed(bar.clamped.clone())?;
+    let truth = bar.true_field()?;
+    let object = bar.clamped_object(truth.clone())?;
     let simulator = Simulator::try_new(object, ForwardOptions::default())?;
     let cases = bar.load_cases()?;
     let forces: Vec<Vec<Vector3<f64>>> = cases

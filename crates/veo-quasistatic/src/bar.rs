@@ -31,6 +31,8 @@ use rayon::prelude::*;
 
 use crate::airstream::AirStream;
 use crate::data::{DataError, DataResult, random_split};
+use crate::material::LameField;
+use crate::object::{ElasticObject, ObjectOptions};
 use crate::warp::{build_tree, nearest_sorted};
 
 /// Bar length along x, m.
@@ -103,6 +105,25 @@ pub struct LoadCase {
 }
 
 impl Bar {
+    /// The bar's true field: `young` per point with the uniform `poisson`.
+    ///
+    /// # Errors
+    /// The field's errors (not for the benchmark's own values).
+    pub fn true_field(&self) -> crate::Result<LameField> {
+        LameField::from_young_poisson(&self.young, &vec![self.poisson; self.len()])
+    }
+
+    /// The bar as an elastic object with `field` (default object options),
+    /// its surface flags and its clamp fixed.
+    ///
+    /// # Errors
+    /// The object's errors.
+    pub fn clamped_object(&self, field: LameField) -> crate::Result<ElasticObject> {
+        ElasticObject::try_new(self.positions.clone(), field, &ObjectOptions::default())?
+            .with_surface(self.surface.clone())?
+            .with_fixed(self.clamped.clone())
+    }
+
     /// The bar at the default spacing and jitter.
     pub fn new(seed: u64) -> DataResult<Self> {
         Self::with_spacing(SPACING, 0.2, seed)

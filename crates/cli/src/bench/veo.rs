@@ -14,8 +14,8 @@ use nalgebra::Vector3;
 use serde::Serialize;
 use veo_quasistatic::bar::{self, Bar};
 use veo_quasistatic::{
-    ElasticObject, ForwardOptions, GradientMethod, LameField, Learner, LearningOptions, Loads,
-    ObjectOptions, Observation, Simulator,
+    ForwardOptions, GradientMethod, LameField, Learner, LearningOptions, Loads, Observation,
+    Simulator,
 };
 
 /// Options of `dreb bench veo`.
@@ -56,14 +56,8 @@ struct Report {
 pub fn run(args: &VeoBenchArgs) -> Result<ExitCode> {
     let bar = Bar::with_spacing(args.spacing, 0.2, 1)?;
     let n = bar.len();
-    let truth = LameField::from_young_poisson(&bar.young, &vec![bar.poisson; n])?;
-    let object = ElasticObject::try_new(
-        bar.positions.clone(),
-        truth.clone(),
-        &ObjectOptions::default(),
-    )?
-    .with_surface(bar.surface.clone())?
-    .with_fixed(bar.clamped.clone())?;
+    let truth = bar.true_field()?;
+    let object = bar.clamped_object(truth.clone())?;
     let sim = Simulator::try_new(object, ForwardOptions::default())?;
     let forces = bar
         .load_cases()?

@@ -190,7 +190,7 @@ fn bar_reference(bar: &Bar, clamp: Clamp) -> Result<PointCloud> {
 
 /// The bar with its ground-truth field.
 fn bar_object(bar: &Bar, spec: &BarSpec, neighbours: usize) -> Result<(ElasticObject, LameField)> {
-    let truth = LameField::from_young_poisson(&bar.young, &vec![bar.poisson; bar.len()])?;
+    let truth = bar.true_field()?;
     let object = object_from_cloud(&bar_reference(bar, spec.clamp)?, Some(&truth), neighbours)?;
     Ok((object, truth))
 }
