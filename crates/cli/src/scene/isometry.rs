@@ -454,9 +454,7 @@ duration = 1e-2
 "#;
 
     fn parse(extra: &str) -> anyhow::Result<IsometryScene> {
-        let table: toml::Table = format!("{BASE}{extra}").parse()?;
-        let scene: IsometryScene = serde_path_to_error::deserialize(toml::Value::Table(table))
-            .map_err(|e| anyhow::anyhow!("key `{}`: {}", e.path(), e.inner()))?;
+        let scene: IsometryScene = crate::scene::typed(format!("{BASE}{extra}").parse()?)?;
         scene.check()?;
         Ok(scene)
     }
