@@ -9,6 +9,21 @@ fn path(p: &Path) -> &str {
     p.to_str().expect("UTF-8 path")
 }
 
+/// `dreb veo learn` of `data` into `run` (overwriting it, no recording).
+fn learn(data: &Path, run: &Path) -> Output {
+    dreb(&[
+        "veo",
+        "learn",
+        "--data",
+        path(data),
+        "--out",
+        path(run),
+        "--force",
+        "--record",
+        "none",
+    ])
+}
+
 /// `dreb veo generate` of the tiny bar into `dir/data`.
 fn generate(dir: &Path) -> PathBuf {
     let data = dir.join("data");
@@ -306,33 +321,20 @@ fn bad_inputs_are_named_errors() {
     );
 
     let data = generate(dir.path());
-    let learn = |data: &Path| {
-        dreb(&[
-            "veo",
-            "learn",
-            "--data",
-            path(data),
-            "--out",
-            path(&run),
-            "--force",
-            "--record",
-            "none",
-        ])
-    };
     // A frame with fewer points than P₀.
     let frame = data.join("frame_0001.ply");
     let original = std::fs::read(&frame).unwrap();
     write_ply(&frame, &[[0.0; 3]; 3]);
-    expect_error(&learn(&data), &["frame 1 has 3 points", "P₀ has 24"]);
+    expect_error(&learn(&data, &run), &["frame 1 has 3 points", "P₀ has 24"]);
     // A NaN position.
     let mut points = vec![[0.0; 3]; 24];
     points[5] = [f64::NAN, 0.0, 0.0];
     write_ply(&frame, &points);
-    expect_error(&learn(&data), &["frame 1", "point 5", "not finite"]);
+    expect_error(&learn(&data, &run), &["frame 1", "point 5", "not finite"]);
     std::fs::write(&frame, original).unwrap();
     // A missing frame file.
     std::fs::remove_file(data.join("frame_0002.ply")).unwrap();
-    expect_error(&learn(&data), &["frame_0002.ply"]);
+    expect_error(&learn(&data, &run), &["frame_0002.ply"]);
 
     // Unknown keys, with their key path.
     let scene = dir.path().join("typo.toml");
@@ -446,19 +448,6 @@ fn error_causes_are_printed_once() {
     let dir = tempfile::tempdir().unwrap();
     let data = generate(dir.path());
     let run = dir.path().join("run");
-    let learn = || {
-        dreb(&[
-            "veo",
-            "learn",
-            "--data",
-            path(&data),
-            "--out",
-            path(&run),
-            "--force",
-            "--record",
-            "none",
-        ])
-    };
     let once = |out: &Output, cause: &str| {
         out.expect_code(1);
         assert_eq!(
@@ -485,11 +474,11 @@ fn error_causes_are_printed_once() {
     let manifest = data.join("sequence.json");
     let original = std::fs::read(&manifest).unwrap();
     std::fs::write(&manifest, "{").unwrap();
-    once(&learn(), "EOF while parsing");
+    once(&learn(&data, &run), "EOF while parsing");
     std::fs::write(&manifest, original).unwrap();
     // A missing frame file (DataError::FrameFile around an I/O error).
     std::fs::remove_file(data.join("frame_0001.ply")).unwrap();
-    once(&learn(), "No such file or directory");
+    once(&learn(&data, &run), "No such file or directory");
 }
 
 /// An ASCII PLY point cloud with only x y z, each value as written.
@@ -510,19 +499,6 @@ fn ascii_nan_points_are_named_errors() {
     let dir = tempfile::tempdir().unwrap();
     let data = generate(dir.path());
     let run = dir.path().join("run");
-    let learn = || {
-        dreb(&[
-            "veo",
-            "learn",
-            "--data",
-            path(&data),
-            "--out",
-            path(&run),
-            "--force",
-            "--record",
-            "none",
-        ])
-    };
     let mut points = vec![["0", "0", "0"]; 24];
     points[5] = ["0", "nan", "0"];
     // A frame: the frame, its file and the point.
@@ -530,14 +506,14 @@ fn ascii_nan_points_are_named_errors() {
     let original = std::fs::read(&frame).unwrap();
     write_ascii_ply(&frame, &points);
     expect_error(
-        &learn(),
+        &learn(&data, &run),
         &["frame 1", "frame_0001.ply", "point 5", "not finite"],
     );
     std::fs::write(&frame, original).unwrap();
     // The reference cloud: the file and the point.
     write_ascii_ply(&data.join("reference.ply"), &points);
     expect_error(
-        &learn(),
+        &learn(&data, &run),
         &["reference.ply", "vertex 5", "non-finite coordinate"],
     );
 }
