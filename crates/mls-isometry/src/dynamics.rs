@@ -563,7 +563,8 @@ impl Simulation {
     }
 
     /// One time step: the unconstrained step, the projection, and
-    /// `v = (x − xₙ)/Δt`, without the normal velocity away from an obstacle
+    /// `v = (x − xₙ)/Δt`, projected onto the isometry constraints' tangent
+    /// space (when [`ProjectionOptions::velocity_projection`] is on), without the normal velocity away from an obstacle
     /// of the samples in contact (inelastic contact).
     ///
     /// # Errors
@@ -589,6 +590,9 @@ impl Simulation {
         let projection = self.project(&mut x)?;
         for ((v, new), old) in self.v.iter_mut().zip(&x).zip(&self.x) {
             *v = (new - old) / dt;
+        }
+        if self.options.projection.velocity_projection {
+            self.project_velocity(&x)?;
         }
         // Inelastic contact: a sample pushed out of an obstacle keeps no
         // normal velocity away from it beyond the obstacle's own (else the
@@ -666,6 +670,32 @@ impl Simulation {
         total.contacts = active.len();
         self.contacts = active;
         Ok(total)
+    }
+
+    /// Projects the velocities onto the tangent space of the isometry
+    /// constraints at `x` ([`Projector::project_velocity`]), with the
+    /// coupling and the contacts of the last projection in the system so
+    /// that their rates stay as they are.
+    fn project_velocity(&mut self, x: &[Vector3<f64>]) -> Result<()> {
+        let contacts = ContactConstraints::new(&self.obstacles, &self.contacts, self.contact_scale);
+        let mut sets: Vec<&dyn ConstraintSet> = vec![self.constraints.as_ref()];
+        if let Some(c) = &self.coupling {
+            sets.push(c);
+        }
+        if !self.contacts.is_empty() {
+            sets.push(&contacts);
+        }
+        self.projector.project_velocity(
+            &sets,
+            x,
+            &mut self.v,
+            &self.masses,
+            &self.free,
+            self.options.dt,
+            &self.options.projection,
+            1,
+        )?;
+        Ok(())
     }
 
     /// The bending energy at the current positions (0 without bending).

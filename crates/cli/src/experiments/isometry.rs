@@ -111,6 +111,7 @@ pub fn run(
             max_iterations: p.max_iterations,
             geometric_stiffness: p.geometric_stiffness,
             fallback: p.fallback,
+            velocity_projection: p.velocity_projection,
             ..ProjectionOptions::default()
         },
         damping_time: scene.relaxation.damping_time,

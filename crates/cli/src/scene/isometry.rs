@@ -382,6 +382,10 @@ pub struct Projection {
     /// Augmented-Lagrangian fallback when Fast Projections stalls.
     #[serde(default = "default_true")]
     pub fallback: bool,
+    /// Project the velocity onto the isometry constraints' tangent space
+    /// after each step ([`mls_isometry::Projector::project_velocity`]).
+    #[serde(default)]
+    pub velocity_projection: bool,
 }
 
 fn default_true() -> bool {
@@ -395,6 +399,7 @@ impl Default for Projection {
             max_iterations: 10,
             geometric_stiffness: false,
             fallback: true,
+            velocity_projection: false,
         }
     }
 }

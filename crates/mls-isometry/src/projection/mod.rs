@@ -90,6 +90,15 @@ pub struct ProjectionOptions {
     pub max_solver_iterations: usize,
     /// Relative residual `‖A δλ − C‖ / ‖C‖` of the iterative solves.
     pub solver_tolerance: f64,
+    /// After each step, project the velocity onto the isometry constraints'
+    /// tangent space at the new positions ([`Projector::project_velocity`];
+    /// default off, as in the thesis). Use it with
+    /// [`crate::IsometryForm::TraceDeviator`]: at the isometric state the two
+    /// gradients of eq. 3.2 coincide, and in the tolerance band their
+    /// difference points in a direction set by where in the band the state
+    /// is, so the projection removes velocities that depend on the sampling
+    /// (docs/isometry.md, "Energy balance").
+    pub velocity_projection: bool,
 }
 
 impl Default for ProjectionOptions {
@@ -104,6 +113,7 @@ impl Default for ProjectionOptions {
             reuse_factor: true,
             max_solver_iterations: 20,
             solver_tolerance: 1e-3,
+            velocity_projection: false,
         }
     }
 }
@@ -855,53 +865,12 @@ impl Projector {
             } else {
                 plain_inverse_mass(masses, free, &mut self.inverse_mass);
             }
-            self.shift.resize(num_rows, 0.0);
-            if options.regularisation == 0.0 {
-                self.shift.fill(0.0);
-            } else {
-                layout.row_diagonal(&self.jacobian, &self.inverse_mass, dt2, &mut self.shift);
-                self.shift
-                    .iter_mut()
-                    .for_each(|d| *d *= options.regularisation);
-            }
+            self.set_shift(layout, dt2, options);
             let mut dlambda = vec![0.0; num_rows];
-            let mut solved = false;
-            let reuse = options.reuse_factor && !self.stale && layout.cholesky.is_factored();
-            if reuse
-                && let Some(k) = layout.preconditioned_cg(
-                    &self.jacobian,
-                    &self.inverse_mass,
-                    dt2,
-                    &self.shift,
-                    &self.values,
-                    &mut dlambda,
-                    options.solver_tolerance,
-                    options.max_solver_iterations,
-                    &mut self.krylov,
-                )
-            {
-                stats.solver_iterations += k;
-                // Slow convergence: the factor is getting old.
-                self.stale = 2 * k > options.max_solver_iterations;
-                solved = true;
-            }
-            if !solved {
-                layout.assemble(
-                    &self.jacobian,
-                    &self.inverse_mass,
-                    dt2,
-                    0.0,
-                    &mut self.matrix,
-                );
-                for (&k, d) in layout.diagonal.iter().zip(&self.shift) {
-                    self.matrix[k] += d;
-                }
-                layout.factor(&self.matrix)?;
-                stats.factorisations += 1;
-                self.stale = false;
-                dlambda.copy_from_slice(&self.values);
-                layout.cholesky.solve_in_place(&mut dlambda);
-            }
+            let values = std::mem::take(&mut self.values);
+            let solved = self.solve(layout, dt2, &values, &mut dlambda, options, &mut stats);
+            self.values = values;
+            solved?;
             let u = layout.transpose_mul(&self.jacobian, &dlambda, n);
             let dx: Vec<Vector3<f64>> = (0..n)
                 .into_par_iter()
@@ -968,6 +937,184 @@ impl Projector {
         stats.worst_group = worst;
         stats.converged = violation <= options.tolerance;
         Ok(stats)
+    }
+
+    /// Solves `(Δt² J M̃⁻¹ Jᵀ + diag(shift)) x = b` with the current
+    /// Jacobian, inverse masses and shift: by conjugate gradients
+    /// preconditioned with the last factor when it may be reused, else by
+    /// assembling and factoring the matrix.
+    fn solve(
+        &mut self,
+        layout: &mut Layout,
+        dt2: f64,
+        b: &[f64],
+        x: &mut [f64],
+        options: &ProjectionOptions,
+        stats: &mut ProjectionStats,
+    ) -> Result<()> {
+        let reuse = options.reuse_factor && !self.stale && layout.cholesky.is_factored();
+        if reuse
+            && let Some(k) = layout.preconditioned_cg(
+                &self.jacobian,
+                &self.inverse_mass,
+                dt2,
+                &self.shift,
+                b,
+                x,
+                options.solver_tolerance,
+                options.max_solver_iterations,
+                &mut self.krylov,
+            )
+        {
+            stats.solver_iterations += k;
+            // Slow convergence: the factor is getting old.
+            self.stale = 2 * k > options.max_solver_iterations;
+            return Ok(());
+        }
+        layout.assemble(
+            &self.jacobian,
+            &self.inverse_mass,
+            dt2,
+            0.0,
+            &mut self.matrix,
+        );
+        for (&k, d) in layout.diagonal.iter().zip(&self.shift) {
+            self.matrix[k] += d;
+        }
+        layout.factor(&self.matrix)?;
+        stats.factorisations += 1;
+        self.stale = false;
+        x.copy_from_slice(b);
+        layout.cholesky.solve_in_place(x);
+        Ok(())
+    }
+
+    /// The diagonal compliance `ε diag(Δt² J M̃⁻¹ Jᵀ)` of
+    /// [`ProjectionOptions::regularisation`] into `shift`.
+    fn set_shift(&mut self, layout: &Layout, dt2: f64, options: &ProjectionOptions) {
+        self.shift.resize(layout.num_rows(), 0.0);
+        if options.regularisation == 0.0 {
+            self.shift.fill(0.0);
+        } else {
+            layout.row_diagonal(&self.jacobian, &self.inverse_mass, dt2, &mut self.shift);
+            self.shift
+                .iter_mut()
+                .for_each(|d| *d *= options.regularisation);
+        }
+    }
+
+    /// Removes from the velocities `v` their component normal to the
+    /// constraints of the first `projected_sets` of `sets` at `x`, in the
+    /// mass metric: `v ← v − M⁻¹ Jᵀ μ` with `(J M⁻¹ Jᵀ) μ = J v` on their
+    /// rows and `0` on the rows of the other sets, whose rates (a moving
+    /// coupling target, an obstacle) are left as they are. Pinned samples
+    /// keep their velocity, and enter `J v`.
+    ///
+    /// This is the velocity half of a RATTLE-type step. Fast Projections
+    /// stops anywhere inside the tolerance band, and the next projection
+    /// corrects what is left; with `v = (x − xₙ)/Δt` that correction becomes
+    /// velocity normal to the constraints, which adds kinetic energy of
+    /// about `½ cᵀ A⁻¹ c / Δt²` for a residual `c` (docs/isometry.md, "Energy
+    /// balance"). As an `M`-orthogonal projection it can only lower the
+    /// kinetic energy. Returns the conjugate-gradient iterations and
+    /// factorisations it used.
+    ///
+    /// # Errors
+    /// [`IsometryError::Length`] for mismatched inputs; a factorisation
+    /// error of the constraint-space matrix.
+    #[allow(clippy::too_many_arguments)]
+    pub fn project_velocity(
+        &mut self,
+        sets: &[&dyn ConstraintSet],
+        x: &[Vector3<f64>],
+        v: &mut [Vector3<f64>],
+        masses: &[f64],
+        free: &[bool],
+        dt: f64,
+        options: &ProjectionOptions,
+        projected_sets: usize,
+    ) -> Result<ProjectionStats> {
+        let n = x.len();
+        for (name, len) in [
+            ("masses", masses.len()),
+            ("free", free.len()),
+            ("velocities", v.len()),
+        ] {
+            if len != n {
+                return Err(IsometryError::Length {
+                    name,
+                    len,
+                    expected: n,
+                });
+            }
+        }
+        if !self.layout.as_ref().is_some_and(|l| l.matches(sets, free)) {
+            self.layout = Some(Layout::new(sets, free)?);
+            self.lambda.clear();
+            self.fallback = None;
+        }
+        let mut layout = self.layout.take().expect("layout was just set");
+        let mut stats = ProjectionStats::default();
+        let result = self.project_velocity_with(
+            &mut layout,
+            sets,
+            x,
+            v,
+            masses,
+            free,
+            dt,
+            options,
+            projected_sets,
+            &mut stats,
+        );
+        self.layout = Some(layout);
+        result.map(|()| stats)
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn project_velocity_with(
+        &mut self,
+        layout: &mut Layout,
+        sets: &[&dyn ConstraintSet],
+        x: &[Vector3<f64>],
+        v: &mut [Vector3<f64>],
+        masses: &[f64],
+        free: &[bool],
+        dt: f64,
+        options: &ProjectionOptions,
+        projected_sets: usize,
+        stats: &mut ProjectionStats,
+    ) -> Result<()> {
+        let n = x.len();
+        let num_rows = layout.num_rows();
+        let dt2 = dt * dt;
+        layout.evaluate(sets, x, &mut self.values, &mut self.jacobian);
+        self.inverse_mass.resize(n, Matrix3::zeros());
+        plain_inverse_mass(masses, free, &mut self.inverse_mass);
+        self.set_shift(layout, dt2, options);
+        // Right-hand side Δt J v, so that μ has the units of δλ and the
+        // matrix is the one of Fast Projections (its factor is reused).
+        let mut rate = vec![0.0; num_rows];
+        layout.mul(&self.jacobian, v, &mut rate);
+        for (g, gr) in layout.groups.iter().enumerate() {
+            let rows = &mut rate[layout.row_base[g]..layout.row_base[g + 1]];
+            if gr.set < projected_sets {
+                rows.iter_mut().for_each(|r| *r *= dt);
+            } else {
+                rows.fill(0.0);
+            }
+        }
+        if rate.iter().all(|&r| r == 0.0) {
+            return Ok(());
+        }
+        let mut mu = vec![0.0; num_rows];
+        self.solve(layout, dt2, &rate, &mut mu, options, stats)?;
+        let u = layout.transpose_mul(&self.jacobian, &mu, n);
+        v.par_iter_mut()
+            .zip(&u)
+            .zip(&self.inverse_mass)
+            .for_each(|((v, u), minv)| *v -= minv * u * dt);
+        Ok(())
     }
 
     /// The fallback ([`augmented_lagrangian`]) with `ρ` from the scale of

@@ -275,3 +275,73 @@ fn fallback_alone_reaches_the_tolerance_with_the_deviator_pair() {
         "centre of mass moved {drift:e} (largest {moved:e})"
     );
 }
+
+#[test]
+fn velocity_projection_removes_exactly_the_normal_velocity() {
+    // A bent, perturbed sheet (deviator pair) with random velocities. After
+    // the projection J v vanishes, pinned samples' velocities included
+    // (below 1e-8 of ‖J v‖ before: the factor is fresh, so the solve is
+    // direct), and projecting again changes nothing (idempotent to 1e-8).
+    // A pinned sample keeps its velocity. Without pins the kinetic energy
+    // has fallen, the correction is M-orthogonal to the result (a
+    // projection, not just any correction: 1e-8 of the kinetic energy), and
+    // linear momentum is conserved (every constraint is translation
+    // invariant, so Σ m δv = −Δt Σ Jᵀμ = 0). (With a moving pin, J v = 0
+    // asks the free samples to follow it, which is not orthogonal.)
+    let mesh = sheet(1.0, 6, 0.3, 2);
+    let (samples, c) = mls(&mesh, 1);
+    let c = c.with_form(mls_isometry::IsometryForm::TraceDeviator);
+    let m = samples.masses();
+    let x = perturbed(&onto_cylinder(samples.rest_positions(), 0.6), 0.01, 4);
+    let v0 = perturbed(&vec![Vector3::zeros(); x.len()], 1.0, 9);
+    let kinetic = |v: &[Vector3<f64>]| -> f64 {
+        v.iter()
+            .zip(m)
+            .map(|(v, m)| 0.5 * m * v.norm_squared())
+            .sum()
+    };
+    let rate = |v: &[Vector3<f64>]| {
+        (dense_jacobian(&c, &x) * nalgebra::DVector::from_vec(flatten(v))).norm()
+    };
+    let options = ProjectionOptions::default();
+    for pinned in [None, Some(5)] {
+        let mut free = vec![true; x.len()];
+        if let Some(p) = pinned {
+            free[p] = false;
+        }
+        let mut projector = Projector::new();
+        let mut v = v0.clone();
+        projector
+            .project_velocity(&[&c], &x, &mut v, m, &free, 1e-3, &options, 1)
+            .unwrap();
+        assert!(rate(&v) < 1e-8 * rate(&v0), "{} of {}", rate(&v), rate(&v0));
+        let cross: f64 = v
+            .iter()
+            .zip(&v0)
+            .zip(m)
+            .map(|((v, v0), m)| m * v.dot(&(v0 - v)))
+            .sum();
+        let mut again = v.clone();
+        projector
+            .project_velocity(&[&c], &x, &mut again, m, &free, 1e-3, &options, 1)
+            .unwrap();
+        let change = again
+            .iter()
+            .zip(&v)
+            .map(|(a, b)| (a - b).norm())
+            .fold(0.0, f64::max);
+        assert!(change < 1e-8, "{change:e}");
+        match pinned {
+            Some(p) => assert_eq!(v[p], v0[p]),
+            None => {
+                assert!(kinetic(&v) < kinetic(&v0));
+                assert!(cross.abs() < 1e-8 * kinetic(&v0), "{cross:e}");
+                let drift = (momentum(&v, m) - momentum(&v0, m)).norm();
+                assert!(
+                    drift < 1e-10 * momentum(&v0, m).norm().max(1.0),
+                    "{drift:e}"
+                );
+            }
+        }
+    }
+}

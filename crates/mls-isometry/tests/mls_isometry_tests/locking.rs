@@ -5,7 +5,8 @@
 use geom_common::laplacian::CotanLaplacian;
 use mls_isometry::constraints::{ConstraintSet, max_violation};
 use mls_isometry::{
-    EdgeConstraints, ProjectionOptions, QuadraticBending, Simulation, StepOptions, bending_modulus,
+    EdgeConstraints, IsometryForm, ProjectionOptions, QuadraticBending, Simulation, StepOptions,
+    bending_modulus,
 };
 
 use super::*;
@@ -44,10 +45,23 @@ fn run_damped(
     steps: usize,
     damping_time: Option<f64>,
 ) -> Outcome {
+    let form = IsometryForm::TraceDeterminant;
+    run_with(cells, jitter, kind, steps, damping_time, form, false)
+}
+
+fn run_with(
+    cells: usize,
+    jitter: f64,
+    kind: Kind,
+    steps: usize,
+    damping_time: Option<f64>,
+    form: IsometryForm,
+    velocity_projection: bool,
+) -> Outcome {
     let mesh = sheet(SIZE, cells, jitter, 21);
     let (samples, mls_constraints) = mls(&mesh, 2);
     let constraints: Box<dyn ConstraintSet> = match kind {
-        Kind::Mls => Box::new(mls_constraints.clone()),
+        Kind::Mls => Box::new(mls_constraints.clone().with_form(form)),
         Kind::Edges => Box::new(EdgeConstraints::from_mesh(&mesh).unwrap()),
         Kind::WarpWeft => {
             Box::new(EdgeConstraints::warp_weft(mesh.positions(), cells, cells).unwrap())
@@ -58,6 +72,7 @@ fn run_damped(
     let options = StepOptions {
         projection: ProjectionOptions {
             tolerance: TOLERANCE,
+            velocity_projection,
             ..Default::default()
         },
         damping_time,
@@ -117,6 +132,25 @@ fn mls_agrees_across_samplings_where_edge_baselines_strain() {
     // Per-edge constraints on the irregular mesh hold their own tolerance
     // only by distorting the neighbourhoods: MLS strain ≫ tolerance.
     assert!(edges.strain > 10.0 * TOLERANCE, "{edges:?}");
+    // The deviator pair with the velocity projection agrees across the
+    // samplings too (5 %; measured 0.265 / 0.274 m), holds the tolerance,
+    // and falls as far as the pair of eq. 3.2 (within 10 %).
+    let projected = |jitter| {
+        let form = IsometryForm::TraceDeviator;
+        run_with(10, jitter, Kind::Mls, 200, None, form, true)
+    };
+    let (p_regular, p_jittered) = (projected(0.0), projected(0.3));
+    assert!(
+        (p_regular.drop / p_jittered.drop - 1.0).abs() < 0.05,
+        "{p_regular:?} {p_jittered:?}"
+    );
+    for o in [&p_regular, &p_jittered] {
+        assert!(o.strain <= TOLERANCE, "{o:?}");
+    }
+    assert!(
+        (p_regular.drop / regular.drop - 1.0).abs() < 0.1,
+        "{p_regular:?} {regular:?}"
+    );
 }
 
 #[test]
@@ -146,4 +180,82 @@ fn relaxed_sheet_hangs_flat_below_its_pinned_edge_for_every_sampling() {
     // Undamped, the same 1.2 s ends mid-swing, far from the hanging state.
     let swinging = run(8, 0.0, Kind::Mls, 1200);
     assert!((swinging.drop / SIZE - 1.0).abs() > 0.1, "{swinging:?}");
+}
+
+/// Kinetic + gravitational + bending energy of the sheet (0 at the flat
+/// start at rest).
+fn total_energy(sim: &Simulation, gravity: Vector3<f64>) -> f64 {
+    let kinetic: f64 = sim
+        .velocities()
+        .iter()
+        .zip(sim.masses())
+        .map(|(v, m)| 0.5 * m * v.norm_squared())
+        .sum();
+    let potential: f64 = sim
+        .positions()
+        .iter()
+        .zip(sim.masses())
+        .map(|(x, m)| -m * gravity.dot(x))
+        .sum();
+    kinetic + potential + sim.bending_energy()
+}
+
+/// Total energy every 0.1 s of the damped regular 8 × 8 square (τ = 0.09 s)
+/// hanging from two adjacent corners, over `steps` steps.
+fn energy_history(form: IsometryForm, projection: ProjectionOptions, steps: usize) -> Vec<f64> {
+    let cells = 8;
+    let mesh = sheet(SIZE, cells, 0.0, 21);
+    let (samples, constraints) = mls(&mesh, 2);
+    let constraints = constraints.with_form(form);
+    let k = bending_modulus(1e6, 1e-3, 0.3);
+    let bending = QuadraticBending::new(k, &CotanLaplacian::new(&mesh), samples.areas()).unwrap();
+    let options = StepOptions {
+        projection,
+        damping_time: Some(0.09),
+        ..Default::default()
+    };
+    let gravity = options.gravity;
+    let mut sim = Simulation::new(
+        samples.rest_positions().to_vec(),
+        samples.masses().to_vec(),
+        Box::new(constraints),
+        Some(bending),
+        &[0, cells],
+        options,
+    )
+    .unwrap();
+    let mut history = Vec::new();
+    for s in 1..=steps {
+        sim.step().unwrap();
+        if s % 100 == 0 {
+            history.push(total_energy(&sim, gravity));
+        }
+    }
+    history
+}
+
+#[test]
+fn velocity_projection_stops_fast_projections_from_adding_energy() {
+    // The damped 8 × 8 square (τ = 0.09 s) hanging from two adjacent corners
+    // can only lose energy: it starts flat at rest (total 0) and hangs at
+    // −0.123 J. With the deviator pair and Fast Projections alone it gains
+    // energy (+0.19 to +0.36 J at 0.1 s intervals over 1 s, measured): each
+    // projection corrects the residual the last one left inside the
+    // tolerance band, and `v = (x − xₙ)/Δt` turns that into velocity. With
+    // the velocity projection the energy stays below +0.05 J (measured at
+    // most +0.03 J) and ends below −0.08 J (measured −0.104 J at 1 s).
+    let history = |velocity_projection| {
+        let projection = ProjectionOptions {
+            tolerance: TOLERANCE,
+            velocity_projection,
+            ..Default::default()
+        };
+        energy_history(IsometryForm::TraceDeviator, projection, 1000)
+    };
+    let plain = history(false);
+    let projected = history(true);
+    let max = |h: &[f64]| h.iter().copied().fold(f64::MIN, f64::max);
+    assert!(max(&plain) > 0.1, "{plain:?}");
+    assert!(max(&projected) < 0.05, "{projected:?}");
+    assert!(projected[projected.len() - 1] < -0.08, "{projected:?}");
 }
