@@ -204,6 +204,20 @@ fn renumber_face(error: ShellError, faces: &[usize]) -> ShellError {
     }
 }
 
+/// Which moisture (or temperature) the rest state follows.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum SwellingMemory {
+    /// The current face averages: the swelling is reversible (paper that
+    /// dries flattens again).
+    #[default]
+    Current,
+    /// The largest face average each face has seen, per side: the swelling
+    /// is permanent. A heat-shrink plastic shrinks once it has been warm
+    /// and keeps that shrinkage when it cools (thesis §2.4, Fig. 2.4 and
+    /// 2.10, describe the plastic's shape only at its hottest).
+    Peak,
+}
+
 /// A shell whose rest state follows a diffusing moisture or heat field.
 pub struct EnvironmentalShell {
     sim: ShellSimulation,
@@ -214,6 +228,9 @@ pub struct EnvironmentalShell {
     material: Vec<StVK>,
     sources: Vec<Source>,
     update_masses: bool,
+    memory: SwellingMemory,
+    /// Per face, the largest m⁺ and m⁻ averages so far ([`SwellingMemory::Peak`]).
+    peak: Option<(Vec<f64>, Vec<f64>)>,
 }
 
 impl EnvironmentalShell {
@@ -242,6 +259,34 @@ impl EnvironmentalShell {
             material,
             sources,
             update_masses,
+            memory: SwellingMemory::Current,
+            peak: None,
+        }
+    }
+
+    /// Sets which moisture the rest state follows (from the next rest-state
+    /// update on; [`SwellingMemory::Peak`] starts from the current values).
+    pub fn set_memory(&mut self, memory: SwellingMemory) {
+        self.memory = memory;
+        self.peak = None;
+    }
+
+    /// Which moisture the rest state follows.
+    pub fn memory(&self) -> SwellingMemory {
+        self.memory
+    }
+
+    /// The per-face m⁺, m⁻ the rest state follows: the current face
+    /// averages, or with [`SwellingMemory::Peak`] their largest values so
+    /// far (including the current ones).
+    pub fn effective_moisture(&self) -> (Vec<f64>, Vec<f64>) {
+        let averages = self.diffusion.face_averages();
+        match (&self.memory, &self.peak) {
+            (SwellingMemory::Peak, Some((top, bottom))) => {
+                let max = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x.max(*y)).collect();
+                (max(&averages.top, top), max(&averages.bottom, bottom))
+            }
+            _ => (averages.top, averages.bottom),
         }
     }
 
@@ -266,14 +311,15 @@ impl EnvironmentalShell {
         &mut self.sim
     }
 
-    /// The rest forms for the current moisture, without stepping (the rest
-    /// state the first step starts from when the initial moisture is not 0).
+    /// The rest forms for the [effective moisture](Self::effective_moisture),
+    /// without stepping (the rest state the first step starts from when the
+    /// initial moisture is not 0).
     ///
     /// # Errors
     /// As [`FaceSwelling::rest_forms`].
     pub fn current_rest_forms(&self) -> Result<RestForms> {
-        let averages = self.diffusion.face_averages();
-        let moisture = FaceMoisture::from_faces(averages.top, averages.bottom)?;
+        let (top, bottom) = self.effective_moisture();
+        let moisture = FaceMoisture::from_faces(top, bottom)?;
         self.swelling
             .rest_forms(&self.reference, &moisture, &self.thickness)
     }
@@ -285,6 +331,9 @@ impl EnvironmentalShell {
     /// As [`FaceSwelling::rest_forms`] and [`ShellRestState::try_new`](crate::ShellRestState::try_new).
     pub fn sync_rest_state(&mut self) -> Result<()> {
         let forms = self.current_rest_forms()?;
+        if self.memory == SwellingMemory::Peak {
+            self.peak = Some(self.effective_moisture());
+        }
         self.diffusion
             .set_rest_forms(forms.a_bar(), &self.thickness)?;
         let rest = forms.into_rest_state(self.thickness.clone(), self.material.clone())?;

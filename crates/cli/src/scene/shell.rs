@@ -531,4 +531,23 @@ density = 100.0
         );
         assert!(err("[ground]\nheight = 1.0\n").contains("stiffness"));
     }
+
+    #[test]
+    fn environment_memory_parses_and_rejects_unknown_values() {
+        let env = |memory: &str| {
+            parse(&format!(
+                "[solve]\nmode = \"dynamic\"\n[time]\ndt = 0.01\nduration = 0.1\n\
+                 [environment]\ndiffusion = 1e-9\n{memory}\n\
+                 [environment.swelling]\nlaw = \"isotropic\"\nmu = -0.003\n"
+            ))
+        };
+        let memory = |scene: ShellScene| scene.environment.unwrap().memory;
+        assert_eq!(memory(env("").unwrap()), environment::Memory::Current);
+        assert_eq!(
+            memory(env("memory = \"peak\"").unwrap()),
+            environment::Memory::Peak
+        );
+        let err = format!("{:#}", env("memory = \"forever\"").unwrap_err());
+        assert!(err.contains("unknown variant `forever`"), "{err}");
+    }
 }

@@ -6,7 +6,7 @@ use geom_common::generators::{self, DiagonalPattern};
 use nalgebra::Vector3;
 use shell_koiter::diffusion::{Diffusion, Flux, Region, Side, Source, TimeWindow};
 use shell_koiter::dynamics::{ShellOptions, ShellSimulation};
-use shell_koiter::environment::{EnvironmentalShell, FaceSwelling, SwellingLaw};
+use shell_koiter::environment::{EnvironmentalShell, FaceSwelling, SwellingLaw, SwellingMemory};
 use shell_koiter::growth::{Bilayer, FaceMoisture, RestForms, isotropic_swelling};
 use shell_koiter::rest_state::rest_forms_of;
 use shell_koiter::{KoiterShell, MidEdgeNormals, ShellError, StVK};
@@ -222,4 +222,66 @@ fn relative_diffusivity_scales_the_diffusion_coefficient() {
         scaled.set_relative_diffusivity(&zero),
         Err(ShellError::InvalidValue { index: 5, .. })
     ));
+}
+
+#[test]
+fn peak_memory_keeps_the_largest_shrinkage_after_cooling() {
+    // Heat-shrinking plastic (isotropic, μ = −0.003 per kelvin) on a small
+    // square: warmed to 100 K the rest metric is (1 − 0.3)² a⁰. Cooled back to
+    // 0 K, the reversible law returns to a⁰ while the peak memory keeps
+    // (0.7)² a⁰ (both to 1e-12 relative); a later, milder warming (50 K)
+    // changes nothing under the memory. Setting the memory again forgets
+    // the peak.
+    let mesh = generators::grid(0.1, 0.1, 4, 4, DiagonalPattern::Fixed).unwrap();
+    let (n, nv) = (mesh.num_faces(), mesh.num_vertices());
+    let material = StVK::new(3e9, 0.35);
+    let reference = RestForms::no_growth(&mesh, MidEdgeNormals::AreaWeighted).unwrap();
+    let rest = reference
+        .clone()
+        .into_rest_state(vec![1e-3; n], vec![material; n])
+        .unwrap();
+    let diffusion = Diffusion::new(&mesh, &rest, 1e-7).unwrap();
+    let energy = KoiterShell::new(&mesh, rest, MidEdgeNormals::AreaWeighted);
+    let sim = ShellSimulation::try_new(
+        mesh.clone(),
+        energy,
+        mesh.flat_positions(),
+        &[],
+        ShellOptions::default(),
+    )
+    .unwrap();
+    let mut shell = EnvironmentalShell::new(
+        sim,
+        diffusion,
+        reference.clone(),
+        SwellingLaw::Isotropic { mu: -0.003 },
+        vec![1e-3; n],
+        vec![material; n],
+        vec![],
+        false,
+    );
+    let scale = |shell: &mut EnvironmentalShell, t: f64| -> Vec<f64> {
+        shell
+            .diffusion_mut()
+            .set_values(&vec![t; nv], &vec![t; nv])
+            .unwrap();
+        shell.sync_rest_state().unwrap();
+        let forms = shell.current_rest_forms().unwrap();
+        forms
+            .a_bar()
+            .iter()
+            .zip(reference.a_bar())
+            .map(|(a, a0)| a[(0, 0)] / a0[(0, 0)])
+            .collect()
+    };
+    let all_near = |s: &[f64], value: f64| s.iter().all(|x| (x / value - 1.0).abs() < 1e-12);
+    assert_eq!(shell.memory(), SwellingMemory::Current);
+    assert!(all_near(&scale(&mut shell, 100.0), 0.49));
+    assert!(all_near(&scale(&mut shell, 0.0), 1.0));
+    shell.set_memory(SwellingMemory::Peak);
+    assert!(all_near(&scale(&mut shell, 100.0), 0.49));
+    assert!(all_near(&scale(&mut shell, 0.0), 0.49));
+    assert!(all_near(&scale(&mut shell, 50.0), 0.49));
+    shell.set_memory(SwellingMemory::Peak);
+    assert!(all_near(&scale(&mut shell, 0.0), 1.0));
 }

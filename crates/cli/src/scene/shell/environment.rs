@@ -31,12 +31,38 @@ pub struct EnvironmentSpec {
     pub update_masses: Option<bool>,
     /// How m changes the rest forms.
     pub swelling: SwellingSpec,
+    /// Which m the rest state follows: "current" (default, reversible) or
+    /// "peak" (the largest m each face has seen: heat-shrink plastic keeps
+    /// its shrinkage when it cools).
+    #[serde(default)]
+    pub memory: Memory,
     /// Per-face overrides; a face takes the last region containing it.
     #[serde(default)]
     pub regions: Vec<RegionOverride>,
     /// Fluxes, exchanges and heat sources.
     #[serde(default)]
     pub sources: Vec<SourceSpec>,
+}
+
+/// `environment.memory`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Memory {
+    /// [`shell_koiter::environment::SwellingMemory::Current`].
+    #[default]
+    Current,
+    /// [`shell_koiter::environment::SwellingMemory::Peak`].
+    Peak,
+}
+
+impl Memory {
+    /// The library's memory.
+    pub fn swelling_memory(self) -> shell_koiter::environment::SwellingMemory {
+        match self {
+            Memory::Current => shell_koiter::environment::SwellingMemory::Current,
+            Memory::Peak => shell_koiter::environment::SwellingMemory::Peak,
+        }
+    }
 }
 
 /// What the diffusing field is.
