@@ -10,7 +10,7 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use mls_isometry::StepStats;
-use mls_isometry::benchmark::locking_square;
+use mls_isometry::benchmark::{Formulation, locking_square};
 
 /// Runs `warmup` steps and prints their mean iterations per step.
 fn warm_up(name: &str, warmup: usize, mut step: impl FnMut() -> StepStats) {
@@ -32,13 +32,13 @@ fn bench(c: &mut Criterion) {
     group.sample_size(10);
     for tolerance in [1e-2, 1e-3] {
         let name = format!("locking_square_1681_tol_{tolerance:e}");
-        let mut sim = locking_square(40, 2, tolerance).unwrap();
+        let mut sim = locking_square(40, 2, tolerance, Formulation::THESIS).unwrap();
         warm_up(&name, 50, || sim.step().unwrap());
         group.bench_function(&name, |b| b.iter(|| sim.step().unwrap()));
     }
     // The 15129-sample square: its first ten steps need no projection.
     let name = "locking_square_15129_ring_1_tol_1e-3";
-    let mut sim = locking_square(122, 1, 1e-3).unwrap();
+    let mut sim = locking_square(122, 1, 1e-3, Formulation::THESIS).unwrap();
     warm_up(name, 12, || sim.step().unwrap());
     group.bench_function(name, |b| b.iter(|| sim.step().unwrap()));
     group.finish();

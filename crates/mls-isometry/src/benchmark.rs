@@ -8,7 +8,8 @@
 //!   constant speed.
 //!
 //! Both use E = 1 MPa, h = 1 mm, ν = 0.3, ρh = 0.2 kg/m², Δt = 10⁻³ s and
-//! MLS constraints on mesh k-rings.
+//! MLS constraints on mesh k-rings, with the constraint pair and velocity
+//! treatment of a [`Formulation`].
 
 use geom_common::TriMesh;
 use geom_common::generators::{DiagonalPattern, cylinder, grid, jitter_interior};
@@ -16,9 +17,32 @@ use nalgebra::Vector3;
 
 use crate::error::Result;
 use crate::{
-    IsometryConstraints, NeighbourhoodRule, ProjectionOptions, QuadraticBending, Samples,
-    Simulation, StepOptions, StepStats, bending_modulus,
+    IsometryConstraints, IsometryForm, NeighbourhoodRule, ProjectionOptions, QuadraticBending,
+    Samples, Simulation, StepOptions, StepStats, bending_modulus,
 };
+
+/// The constraint pair and whether the velocity is projected.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Formulation {
+    /// The isometry pair.
+    pub form: IsometryForm,
+    /// [`ProjectionOptions::velocity_projection`].
+    pub velocity_projection: bool,
+}
+
+impl Formulation {
+    /// The thesis: eq. 3.2 and `v = (x − xₙ)/Δt`.
+    pub const THESIS: Self = Self {
+        form: IsometryForm::TraceDeterminant,
+        velocity_projection: false,
+    };
+    /// The deviator pair with the velocity projection (docs/isometry.md,
+    /// "Velocity projection").
+    pub const DEVIATOR_PROJECTED: Self = Self {
+        form: IsometryForm::TraceDeviator,
+        velocity_projection: true,
+    };
+}
 
 /// Areal density ρh of the cases (kg/m²).
 const AREAL_DENSITY: f64 = 0.2;
@@ -32,9 +56,11 @@ fn sheet(
     pins: &[usize],
     tolerance: f64,
     gravity: Vector3<f64>,
+    formulation: Formulation,
 ) -> Result<Simulation> {
     let samples = Samples::from_mesh(mesh, NeighbourhoodRule::MeshRing(ring), AREAL_DENSITY)?;
-    let constraints = IsometryConstraints::new(samples.rest_coordinates(), samples.masses())?;
+    let constraints = IsometryConstraints::new(samples.rest_coordinates(), samples.masses())?
+        .with_form(formulation.form);
     let bending =
         QuadraticBending::interior(bending_modulus(1e6, 1e-3, 0.3), mesh, samples.areas())?;
     Simulation::new(
@@ -46,6 +72,7 @@ fn sheet(
         StepOptions {
             projection: ProjectionOptions {
                 tolerance,
+                velocity_projection: formulation.velocity_projection,
                 ..Default::default()
             },
             gravity,
@@ -60,7 +87,12 @@ fn sheet(
 ///
 /// # Errors
 /// Mesh generation (`cells` = 0) and sample errors.
-pub fn locking_square(cells: usize, ring: usize, tolerance: f64) -> Result<Simulation> {
+pub fn locking_square(
+    cells: usize,
+    ring: usize,
+    tolerance: f64,
+    formulation: Formulation,
+) -> Result<Simulation> {
     let mesh = grid(1.0, 1.0, cells, cells, DiagonalPattern::Alternating)?;
     let mesh = jitter_interior(&mesh, 0.3, 1)?;
     sheet(
@@ -69,6 +101,7 @@ pub fn locking_square(cells: usize, ring: usize, tolerance: f64) -> Result<Simul
         &[0, cells],
         tolerance,
         StepOptions::default().gravity,
+        formulation,
     )
 }
 
@@ -94,6 +127,7 @@ impl CylinderCrush {
         ring: usize,
         tolerance: f64,
         speed: f64,
+        formulation: Formulation,
     ) -> Result<Self> {
         let radius = 0.05;
         let spacing = std::f64::consts::TAU * radius / around as f64;
@@ -102,7 +136,7 @@ impl CylinderCrush {
         let top: Vec<usize> = (along * around..(along + 1) * around).collect();
         let pins: Vec<usize> = bottom.chain(top.iter().copied()).collect();
         // The tube stands upright without gravity: the plates drive it.
-        let simulation = sheet(&mesh, ring, &pins, tolerance, Vector3::zeros())?;
+        let simulation = sheet(&mesh, ring, &pins, tolerance, Vector3::zeros(), formulation)?;
         Ok(Self {
             simulation,
             top,

@@ -56,6 +56,9 @@ impl StepOptions {
 pub struct StepStats {
     /// The projection's statistics.
     pub projection: ProjectionStats,
+    /// The velocity projection's factorisations and conjugate-gradient
+    /// iterations (zero when it is off).
+    pub velocity: ProjectionStats,
     /// Wall time of the step in seconds.
     pub seconds: f64,
 }
@@ -591,9 +594,11 @@ impl Simulation {
         for ((v, new), old) in self.v.iter_mut().zip(&x).zip(&self.x) {
             *v = (new - old) / dt;
         }
-        if self.options.projection.velocity_projection {
-            self.project_velocity(&x)?;
-        }
+        let velocity = if self.options.projection.velocity_projection {
+            self.project_velocity(&x)?
+        } else {
+            ProjectionStats::default()
+        };
         // Inelastic contact: a sample pushed out of an obstacle keeps no
         // normal velocity away from it beyond the obstacle's own (else the
         // push-out, up to the tolerance deep, would launch it).
@@ -613,6 +618,7 @@ impl Simulation {
         self.time += dt;
         Ok(StepStats {
             projection,
+            velocity,
             seconds: start.elapsed().as_secs_f64(),
         })
     }
@@ -676,7 +682,7 @@ impl Simulation {
     /// constraints at `x` ([`Projector::project_velocity`]), with the
     /// coupling and the contacts of the last projection in the system so
     /// that their rates stay as they are.
-    fn project_velocity(&mut self, x: &[Vector3<f64>]) -> Result<()> {
+    fn project_velocity(&mut self, x: &[Vector3<f64>]) -> Result<ProjectionStats> {
         let contacts = ContactConstraints::new(&self.obstacles, &self.contacts, self.contact_scale);
         let mut sets: Vec<&dyn ConstraintSet> = vec![self.constraints.as_ref()];
         if let Some(c) = &self.coupling {
@@ -694,8 +700,7 @@ impl Simulation {
             self.options.dt,
             &self.options.projection,
             1,
-        )?;
-        Ok(())
+        )
     }
 
     /// The bending energy at the current positions (0 without bending).

@@ -9,7 +9,7 @@
 use std::process::ExitCode;
 
 use anyhow::Result;
-use mls_isometry::benchmark::{CylinderCrush, locking_square};
+use mls_isometry::benchmark::{CylinderCrush, Formulation, locking_square};
 use mls_isometry::{StepStats, error::Result as IsometryResult};
 use serde::Serialize;
 
@@ -25,6 +25,10 @@ pub struct IsometryBenchArgs {
     /// Print JSON instead of a table.
     #[arg(long)]
     json: bool,
+    /// The deviator pair with the velocity projection (docs/isometry.md)
+    /// instead of the thesis' eq. 3.2 with `v = (x − xₙ)/Δt`.
+    #[arg(long)]
+    deviator_projected: bool,
 }
 
 /// One case's measurement.
@@ -56,6 +60,8 @@ struct Report {
     optimized: bool,
     /// The 1-minute load average when the run started.
     load_average: Option<f64>,
+    /// "thesis" (eq. 3.2) or "deviator_projected".
+    formulation: &'static str,
     cases: Vec<Case>,
 }
 
@@ -96,8 +102,10 @@ fn measure(
                 case.steps += 1;
                 case.seconds_per_step += stats.seconds;
                 case.iterations_per_step += p.iterations as f64;
-                case.factorisations_per_step += p.factorisations as f64;
-                case.solver_iterations_per_step += p.solver_iterations as f64;
+                let v = stats.velocity;
+                case.factorisations_per_step += (p.factorisations + v.factorisations) as f64;
+                case.solver_iterations_per_step +=
+                    (p.solver_iterations + v.solver_iterations) as f64;
                 case.fallbacks += usize::from(p.fallback);
             }
             Ok(_) => {}
@@ -118,9 +126,15 @@ fn measure(
 
 /// Runs the measurements and prints them.
 pub fn run(args: &IsometryBenchArgs) -> Result<ExitCode> {
+    let (formulation, name) = if args.deviator_projected {
+        (Formulation::DEVIATOR_PROJECTED, "deviator_projected")
+    } else {
+        (Formulation::THESIS, "thesis")
+    };
     let mut report = Report {
         optimized: !cfg!(debug_assertions),
         load_average: super::load_average(),
+        formulation: name,
         cases: Vec::new(),
     };
     let max_samples = args.max_samples.unwrap_or(usize::MAX);
@@ -133,7 +147,7 @@ pub fn run(args: &IsometryBenchArgs) -> Result<ExitCode> {
         if (cells + 1) * (cells + 1) > max_samples {
             continue;
         }
-        let mut sim = locking_square(cells, ring, tolerance)?;
+        let mut sim = locking_square(cells, ring, tolerance, formulation)?;
         let samples = sim.positions().len();
         report.cases.push(measure(
             "locking_square".into(),
@@ -146,7 +160,7 @@ pub fn run(args: &IsometryBenchArgs) -> Result<ExitCode> {
         ));
     }
     if 120 * 125 <= max_samples {
-        let mut crush = CylinderCrush::new(120, 124, 1, 1e-3, 0.1)?;
+        let mut crush = CylinderCrush::new(120, 124, 1, 1e-3, 0.1, formulation)?;
         let samples = crush.samples();
         report.cases.push(measure(
             "cylinder_crush".into(),
@@ -179,7 +193,10 @@ fn cpu_seconds() -> Option<f64> {
 
 fn print_table(report: &Report) {
     super::print_header(report.optimized, report.load_average);
-    println!("Isometric sheet, Δt = 1e-3 s: time and projection work per timed step");
+    println!(
+        "Isometric sheet ({}), Δt = 1e-3 s: time and projection work per timed step",
+        report.formulation
+    );
     println!(
         "{:>15} {:>8} {:>5} {:>6} {:>6} {:>12} {:>12} {:>8} {:>8} {:>8} {:>9}",
         "case",

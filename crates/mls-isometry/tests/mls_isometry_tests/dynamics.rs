@@ -197,7 +197,8 @@ fn steps_do_not_depend_on_the_thread_count() {
             .build()
             .unwrap();
         pool.install(|| {
-            let mut sim = mls_isometry::benchmark::locking_square(20, 2, 1e-2).unwrap();
+            let mut sim =
+                mls_isometry::benchmark::locking_square(20, 2, 1e-2, Default::default()).unwrap();
             let (mut iterations, mut factorisations) = (0, 0);
             for _ in 0..80 {
                 let stats = sim.step().unwrap().projection;
