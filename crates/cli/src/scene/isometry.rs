@@ -564,4 +564,18 @@ duration = 1e-2
         let err = parse("[relaxation]\ndamping = 0.1\n").unwrap_err();
         assert!(format!("{err:#}").contains("damping"), "{err:#}");
     }
+
+    #[test]
+    fn velocity_projection_key_parses_and_needs_a_boolean() {
+        let projection = |extra: &str| {
+            parse(&format!(
+                "[projection]\ntolerance = 1e-2\nmax_iterations = 10\n{extra}\n"
+            ))
+        };
+        assert!(!projection("").unwrap().projection.velocity_projection);
+        let on = projection("velocity_projection = true").unwrap();
+        assert!(on.projection.velocity_projection);
+        let err = format!("{:#}", projection("velocity_projection = 1").unwrap_err());
+        assert!(err.contains("velocity_projection"), "{err}");
+    }
 }
