@@ -787,15 +787,29 @@ impl Projector {
         options: &ProjectionOptions,
         step: usize,
     ) -> Result<ProjectionStats> {
-        let n = x.len();
-        for (name, len) in [("masses", masses.len()), ("free", free.len())] {
-            if len != n {
-                return Err(IsometryError::Length {
-                    name,
-                    len,
-                    expected: n,
-                });
-            }
+        let lengths = [("masses", masses.len()), ("free", free.len())];
+        self.with_layout(sets, free, x.len(), &lengths, |p, layout| {
+            p.project_with(layout, sets, x, masses, free, dt, options, step)
+        })
+    }
+
+    /// Checks that every `(name, len)` of `lengths` is `n`, builds the layout
+    /// of `sets` with pins `free` unless the cached one matches, and runs
+    /// `f` with it.
+    fn with_layout<R>(
+        &mut self,
+        sets: &[&dyn ConstraintSet],
+        free: &[bool],
+        n: usize,
+        lengths: &[(&'static str, usize)],
+        f: impl FnOnce(&mut Self, &mut Layout) -> Result<R>,
+    ) -> Result<R> {
+        if let Some(&(name, len)) = lengths.iter().find(|(_, len)| *len != n) {
+            return Err(IsometryError::Length {
+                name,
+                len,
+                expected: n,
+            });
         }
         if !self.layout.as_ref().is_some_and(|l| l.matches(sets, free)) {
             self.layout = Some(Layout::new(sets, free)?);
@@ -803,7 +817,7 @@ impl Projector {
             self.fallback = None;
         }
         let mut layout = self.layout.take().expect("layout was just set");
-        let result = self.project_with(&mut layout, sets, x, masses, free, dt, options, step);
+        let result = f(self, &mut layout);
         self.layout = Some(layout);
         result
     }
@@ -1034,41 +1048,27 @@ impl Projector {
         options: &ProjectionOptions,
         projected_sets: usize,
     ) -> Result<ProjectionStats> {
-        let n = x.len();
-        for (name, len) in [
+        let lengths = [
             ("masses", masses.len()),
             ("free", free.len()),
             ("velocities", v.len()),
-        ] {
-            if len != n {
-                return Err(IsometryError::Length {
-                    name,
-                    len,
-                    expected: n,
-                });
-            }
-        }
-        if !self.layout.as_ref().is_some_and(|l| l.matches(sets, free)) {
-            self.layout = Some(Layout::new(sets, free)?);
-            self.lambda.clear();
-            self.fallback = None;
-        }
-        let mut layout = self.layout.take().expect("layout was just set");
-        let mut stats = ProjectionStats::default();
-        let result = self.project_velocity_with(
-            &mut layout,
-            sets,
-            x,
-            v,
-            masses,
-            free,
-            dt,
-            options,
-            projected_sets,
-            &mut stats,
-        );
-        self.layout = Some(layout);
-        result.map(|()| stats)
+        ];
+        self.with_layout(sets, free, x.len(), &lengths, |p, layout| {
+            let mut stats = ProjectionStats::default();
+            p.project_velocity_with(
+                layout,
+                sets,
+                x,
+                v,
+                masses,
+                free,
+                dt,
+                options,
+                projected_sets,
+                &mut stats,
+            )?;
+            Ok(stats)
+        })
     }
 
     #[allow(clippy::too_many_arguments)]
