@@ -567,8 +567,9 @@ impl Simulation {
 
     /// One time step: the unconstrained step, the projection, and
     /// `v = (x − xₙ)/Δt`, projected onto the isometry constraints' tangent
-    /// space (when [`ProjectionOptions::velocity_projection`] is on), without the normal velocity away from an obstacle
-    /// of the samples in contact (inelastic contact).
+    /// space when [`ProjectionOptions::velocity_projection`] is on, without
+    /// the normal velocity away from an obstacle of the samples in contact
+    /// (inelastic contact).
     ///
     /// # Errors
     /// [`IsometryError::ProjectionDiverged`] when the projection fails.

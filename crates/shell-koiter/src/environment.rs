@@ -9,6 +9,7 @@
 
 use geom_common::TriMesh;
 use nalgebra::{Vector2, Vector3};
+use serde::{Deserialize, Serialize};
 
 use crate::diffusion::{Diffusion, Source};
 use crate::dynamics::{ShellSimulation, StepReport};
@@ -205,7 +206,8 @@ fn renumber_face(error: ShellError, faces: &[usize]) -> ShellError {
 }
 
 /// Which moisture (or temperature) the rest state follows.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum SwellingMemory {
     /// The current face averages: the swelling is reversible (paper that
     /// dries flattens again).
@@ -319,6 +321,11 @@ impl EnvironmentalShell {
     /// As [`FaceSwelling::rest_forms`].
     pub fn current_rest_forms(&self) -> Result<RestForms> {
         let (top, bottom) = self.effective_moisture();
+        self.rest_forms_for(top, bottom)
+    }
+
+    /// The rest forms for per-face m⁺ `top` and m⁻ `bottom`.
+    fn rest_forms_for(&self, top: Vec<f64>, bottom: Vec<f64>) -> Result<RestForms> {
         let moisture = FaceMoisture::from_faces(top, bottom)?;
         self.swelling
             .rest_forms(&self.reference, &moisture, &self.thickness)
@@ -330,9 +337,10 @@ impl EnvironmentalShell {
     /// # Errors
     /// As [`FaceSwelling::rest_forms`] and [`ShellRestState::try_new`](crate::ShellRestState::try_new).
     pub fn sync_rest_state(&mut self) -> Result<()> {
-        let forms = self.current_rest_forms()?;
+        let (top, bottom) = self.effective_moisture();
+        let forms = self.rest_forms_for(top.clone(), bottom.clone())?;
         if self.memory == SwellingMemory::Peak {
-            self.peak = Some(self.effective_moisture());
+            self.peak = Some((top, bottom));
         }
         self.diffusion
             .set_rest_forms(forms.a_bar(), &self.thickness)?;

@@ -542,10 +542,11 @@ density = 100.0
             ))
         };
         let memory = |scene: ShellScene| scene.environment.unwrap().memory;
-        assert_eq!(memory(env("").unwrap()), environment::Memory::Current);
+        use shell_koiter::environment::SwellingMemory;
+        assert_eq!(memory(env("").unwrap()), SwellingMemory::Current);
         assert_eq!(
             memory(env("memory = \"peak\"").unwrap()),
-            environment::Memory::Peak
+            SwellingMemory::Peak
         );
         let err = format!("{:#}", env("memory = \"forever\"").unwrap_err());
         assert!(err.contains("unknown variant `forever`"), "{err}");

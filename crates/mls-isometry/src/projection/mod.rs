@@ -97,7 +97,7 @@ pub struct ProjectionOptions {
     /// gradients of eq. 3.2 coincide, and in the tolerance band their
     /// difference points in a direction set by where in the band the state
     /// is, so the projection removes velocities that depend on the sampling
-    /// (docs/isometry.md, "Energy balance").
+    /// (docs/isometry.md, "Velocity projection").
     pub velocity_projection: bool,
 }
 
@@ -1028,8 +1028,8 @@ impl Projector {
     /// stops anywhere inside the tolerance band, and the next projection
     /// corrects what is left; with `v = (x − xₙ)/Δt` that correction becomes
     /// velocity normal to the constraints, which adds kinetic energy of
-    /// about `½ cᵀ A⁻¹ c / Δt²` for a residual `c` (docs/isometry.md, "Energy
-    /// balance"). As an `M`-orthogonal projection it can only lower the
+    /// about `½ cᵀ A⁻¹ c / Δt²` for a residual `c` (docs/isometry.md,
+    /// "Velocity projection"). As an `M`-orthogonal projection it can only lower the
     /// kinetic energy. Returns the conjugate-gradient iterations and
     /// factorisations it used.
     ///
@@ -1054,7 +1054,6 @@ impl Projector {
             ("velocities", v.len()),
         ];
         self.with_layout(sets, free, x.len(), &lengths, |p, layout| {
-            let mut stats = ProjectionStats::default();
             p.project_velocity_with(
                 layout,
                 sets,
@@ -1065,9 +1064,7 @@ impl Projector {
                 dt,
                 options,
                 projected_sets,
-                &mut stats,
-            )?;
-            Ok(stats)
+            )
         })
     }
 
@@ -1083,8 +1080,8 @@ impl Projector {
         dt: f64,
         options: &ProjectionOptions,
         projected_sets: usize,
-        stats: &mut ProjectionStats,
-    ) -> Result<()> {
+    ) -> Result<ProjectionStats> {
+        let mut stats = ProjectionStats::default();
         let n = x.len();
         let num_rows = layout.num_rows();
         let dt2 = dt * dt;
@@ -1105,16 +1102,16 @@ impl Projector {
             }
         }
         if rate.iter().all(|&r| r == 0.0) {
-            return Ok(());
+            return Ok(stats);
         }
         let mut mu = vec![0.0; num_rows];
-        self.solve(layout, dt2, &rate, &mut mu, options, stats)?;
+        self.solve(layout, dt2, &rate, &mut mu, options, &mut stats)?;
         let u = layout.transpose_mul(&self.jacobian, &mu, n);
         v.par_iter_mut()
             .zip(&u)
             .zip(&self.inverse_mass)
             .for_each(|((v, u), minv)| *v -= minv * u * dt);
-        Ok(())
+        Ok(stats)
     }
 
     /// The fallback ([`augmented_lagrangian`]) with `ρ` from the scale of

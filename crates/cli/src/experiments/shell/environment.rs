@@ -229,7 +229,7 @@ pub fn build(
         sources,
         spec.updates_masses(),
     );
-    shell.set_memory(spec.memory.swelling_memory());
+    shell.set_memory(spec.memory);
     shell
         .sync_rest_state()
         .context("rest state for the initial [environment] values")?;

@@ -35,34 +35,13 @@ pub struct EnvironmentSpec {
     /// "peak" (the largest m each face has seen: heat-shrink plastic keeps
     /// its shrinkage when it cools).
     #[serde(default)]
-    pub memory: Memory,
+    pub memory: shell_koiter::environment::SwellingMemory,
     /// Per-face overrides; a face takes the last region containing it.
     #[serde(default)]
     pub regions: Vec<RegionOverride>,
     /// Fluxes, exchanges and heat sources.
     #[serde(default)]
     pub sources: Vec<SourceSpec>,
-}
-
-/// `environment.memory`.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Memory {
-    /// [`shell_koiter::environment::SwellingMemory::Current`].
-    #[default]
-    Current,
-    /// [`shell_koiter::environment::SwellingMemory::Peak`].
-    Peak,
-}
-
-impl Memory {
-    /// The library's memory.
-    pub fn swelling_memory(self) -> shell_koiter::environment::SwellingMemory {
-        match self {
-            Memory::Current => shell_koiter::environment::SwellingMemory::Current,
-            Memory::Peak => shell_koiter::environment::SwellingMemory::Peak,
-        }
-    }
 }
 
 /// What the diffusing field is.
