@@ -147,6 +147,7 @@ impl From<LbfgsReport> for NewtonReport {
             projections_used: 0,
             max_shift: 0.0,
             factorisations: 0,
+            cg_iterations: 0,
             converged: Convergence::Gradient,
             history: r.history,
         }

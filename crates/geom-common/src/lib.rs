@@ -23,7 +23,9 @@
 //!   sampling (weighted least-squares quadratic reproduction).
 //! - [`assembly`], [`linear_solver`], [`newton`]: element energies, sparse
 //!   assembly with a fixed pattern, sparse Cholesky with symbolic reuse and a
-//!   diagonal-shift fallback, and a Newton minimiser with line search.
+//!   diagonal-shift fallback, and a Newton minimiser with line search;
+//!   [`conjugate_gradient`]: conjugate gradients preconditioned by an earlier
+//!   factorisation (Newton and projections that reuse a factor).
 //!
 //! - [`sdf`]: signed distances of obstacles (plane, sphere, box, capsule,
 //!   sampled grid) with gradients and Hessians.
@@ -48,6 +50,7 @@
 
 pub mod alignment;
 pub mod assembly;
+pub mod conjugate_gradient;
 pub mod error;
 pub mod generators;
 pub mod io;

@@ -93,7 +93,7 @@ impl Default for ShiftOptions {
 }
 
 /// The outcome of a successful [`SparseCholesky::factor_with_shift`].
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct ShiftOutcome {
     /// The shift $\tau$ of the accepted factorisation; `0` if the matrix was
     /// positive definite as given.

@@ -16,8 +16,26 @@
 //!
 //! The solver object [`Newton`] keeps the symbolic factorisation and all
 //! buffers, so repeated solves on one pattern (load stepping) reuse them.
+//!
+//! With [`NewtonSolve::ReuseFactor`] it also keeps the last numeric factor:
+//! an iteration solves $H\,\delta = -g$ with the current, exact $H$ by
+//! conjugate gradients preconditioned with that factor
+//! ([`crate::conjugate_gradient`]), and factors $H$ only when that does not
+//! converge within the iteration budget, meets negative curvature or gives
+//! no descent direction, or when the last solve needed more than half its
+//! budget (the factor has aged). Consecutive time steps of a dynamic
+//! simulation have nearly the same Hessian, so most steps then do no
+//! factorisation at all. The solves are inexact Newton steps. The first
+//! iteration of a solve aims at a residual of half the gradient threshold,
+//! so that a step that can converge in one iteration (a small time step)
+//! does; later ones aim at the forcing term of Eisenstat and Walker (1996,
+//! choice 2), $\eta_k = 0.9\,(\|g_k\|/\|g_{k-1}\|)^2$ relative to
+//! $\|g_k\|$, capped at $\eta_{\max}$ and again not below half the
+//! threshold. A solve that misses its aim within the budget is still used if
+//! its residual is below $\eta_{\max}\|g_k\|$.
 
 use crate::assembly::{Assembler, ElementEnergy, HessianPattern, PsdProjection};
+use crate::conjugate_gradient::{CgStop, ConjugateGradient, PreconditionedOperator};
 use crate::error::{Error, Result};
 use crate::linear_solver::{ShiftOptions, ShiftOutcome, ShiftWeights, SparseCholesky};
 
@@ -162,6 +180,33 @@ pub enum IndefiniteHessian {
     Project(PsdProjection),
 }
 
+/// How a Newton iteration solves $H\,\delta = -g$.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum NewtonSolve {
+    /// Factor the Hessian of every iteration.
+    #[default]
+    Factor,
+    /// Conjugate gradients on the exact Hessian, preconditioned by the last
+    /// factorisation (module docs); the Hessian is factored when they fail.
+    ReuseFactor {
+        /// Conjugate-gradient iterations before the solve gives up and
+        /// factors.
+        max_iterations: usize,
+        /// Largest forcing term $\eta_{\max}$: the relative residual an
+        /// iteration far from convergence may stop at.
+        max_forcing: f64,
+    },
+}
+
+impl NewtonSolve {
+    /// [`NewtonSolve::ReuseFactor`] with 10 iterations and
+    /// $\eta_{\max} = 10^{-2}$.
+    pub const REUSE_FACTOR: Self = Self::ReuseFactor {
+        max_iterations: 10,
+        max_forcing: 1e-2,
+    };
+}
+
 /// Newton settings. Convergence is declared when
 /// $\|g_{\text{free}}\|_2 \le \max(\text{abs}, \text{rel}\cdot\text{scale})$ or
 /// when an accepted step satisfies
@@ -188,6 +233,8 @@ pub struct NewtonOptions {
     pub shift: ShiftOptions,
     /// What to do when the Hessian is not positive definite.
     pub indefinite: IndefiniteHessian,
+    /// How each iteration solves for its direction.
+    pub solve: NewtonSolve,
 }
 
 impl Default for NewtonOptions {
@@ -204,6 +251,7 @@ impl Default for NewtonOptions {
             line_search: LineSearchOptions::default(),
             shift: ShiftOptions::default(),
             indefinite: IndefiniteHessian::Shift,
+            solve: NewtonSolve::Factor,
         }
     }
 }
@@ -260,6 +308,9 @@ pub struct NewtonReport {
     pub max_shift: f64,
     /// Numeric Cholesky factorisations, shifted ones included.
     pub factorisations: usize,
+    /// Conjugate-gradient iterations ([`NewtonSolve::ReuseFactor`]), those
+    /// of solves that gave up included.
+    pub cg_iterations: usize,
     /// Which criterion stopped the run.
     pub converged: Convergence,
     /// Every iterate, the final one included.
@@ -277,6 +328,10 @@ pub struct Newton {
     dx_free: Vec<f64>,
     dx: Vec<f64>,
     trial: Vec<f64>,
+    rhs: Vec<f64>,
+    cg: ConjugateGradient,
+    /// The factor in `cholesky` has aged: refactor in the next iteration.
+    stale: bool,
 }
 
 impl Newton {
@@ -294,6 +349,9 @@ impl Newton {
             dx_free: vec![0.0; m],
             dx: vec![0.0; n],
             trial: vec![0.0; n],
+            rhs: vec![0.0; m],
+            cg: ConjugateGradient::new(),
+            stale: false,
         })
     }
 
@@ -343,9 +401,11 @@ impl Newton {
             projections_used: 0,
             max_shift: 0.0,
             factorisations: 0,
+            cg_iterations: 0,
             converged: Convergence::Gradient,
             history: Vec::new(),
         };
+        let mut previous_gradient_norm = f64::NAN;
         let mut step_converged = false;
         for iteration in 0..=options.max_iterations {
             free_gradient(objective, x, &mut self.grad, &mut self.grad_free)?;
@@ -375,17 +435,24 @@ impl Newton {
 
             objective.hessian_into(x, &mut self.values);
             check_hessian(&self.values)?;
-            let (outcome, projected) = self.factor(objective, x, options)?;
-            report.factorisations += outcome.factorisations;
-            report.projections_used += usize::from(projected);
-            if outcome.shift > 0.0 {
-                report.shifts_used += 1;
-                report.max_shift = report.max_shift.max(outcome.shift);
+            let forcing = forcing_term(options, gradient_norm, previous_gradient_norm, threshold);
+            previous_gradient_norm = gradient_norm;
+            let reused = self.reuse_factor(objective.pattern(), options, forcing, &mut report);
+            let (mut outcome, mut projected) = (ShiftOutcome::default(), false);
+            if !reused {
+                (outcome, projected) = self.factor(objective, x, options)?;
+                self.stale = false;
+                report.factorisations += outcome.factorisations;
+                report.projections_used += usize::from(projected);
+                if outcome.shift > 0.0 {
+                    report.shifts_used += 1;
+                    report.max_shift = report.max_shift.max(outcome.shift);
+                }
+                for (d, g) in self.dx_free.iter_mut().zip(&self.grad_free) {
+                    *d = -g;
+                }
+                self.cholesky.solve_in_place(&mut self.dx_free);
             }
-            for (d, g) in self.dx_free.iter_mut().zip(&self.grad_free) {
-                *d = -g;
-            }
-            self.cholesky.solve_in_place(&mut self.dx_free);
             if let Some(i) = self.dx_free.iter().position(|d| !d.is_finite()) {
                 return Err(Error::NonFinite {
                     what: "search direction",
@@ -448,6 +515,54 @@ impl Newton {
 }
 
 impl Newton {
+    /// With [`NewtonSolve::ReuseFactor`] and a factor at hand, solves
+    /// $H\,\delta = -g$ (Hessian values in `self.values`) by conjugate
+    /// gradients preconditioned with it, to relative residual `forcing`,
+    /// into `self.dx_free`; returns whether that gave a descent direction.
+    fn reuse_factor(
+        &mut self,
+        pattern: &HessianPattern,
+        options: &NewtonOptions,
+        forcing: f64,
+        report: &mut NewtonReport,
+    ) -> bool {
+        let NewtonSolve::ReuseFactor {
+            max_iterations,
+            max_forcing,
+        } = options.solve
+        else {
+            return false;
+        };
+        if self.stale || !self.cholesky.is_factored() {
+            return false;
+        }
+        for (b, g) in self.rhs.iter_mut().zip(&self.grad_free) {
+            *b = -g;
+        }
+        let mut operator = FactorPreconditioned {
+            pattern,
+            values: &self.values,
+            cholesky: &mut self.cholesky,
+        };
+        let outcome = self.cg.solve(
+            &mut operator,
+            &self.rhs,
+            &mut self.dx_free,
+            forcing,
+            max_iterations,
+        );
+        report.cg_iterations += outcome.iterations;
+        // A solve that needed more than half its budget says the factor has
+        // aged: the next iteration refactors.
+        self.stale = !outcome.converged() || 2 * outcome.iterations > max_iterations;
+        let usable = match outcome.stop {
+            CgStop::Converged => true,
+            CgStop::MaxIterations => outcome.relative_residual <= max_forcing,
+            CgStop::WorseThanZero | CgStop::NonPositiveCurvature => false,
+        };
+        usable && dot(&self.grad_free, &self.dx_free) < 0.0
+    }
+
     /// Factors the Hessian in `self.values` as `options.indefinite` says;
     /// returns the factorisation's outcome (the projected attempt's
     /// factorisation counted) and whether the projected Hessian was used.
@@ -486,6 +601,41 @@ impl Newton {
             &options.shift,
         )?;
         Ok((outcome, false))
+    }
+}
+
+/// The relative residual a conjugate-gradient solve of this iteration aims
+/// at (module docs): half the gradient threshold relative to $\|g\|$ in
+/// the first iteration, the Eisenstat–Walker term capped at $\eta_{\max}$
+/// (but not below that) in later ones.
+fn forcing_term(options: &NewtonOptions, gradient: f64, previous: f64, threshold: f64) -> f64 {
+    let NewtonSolve::ReuseFactor { max_forcing, .. } = options.solve else {
+        return 0.0;
+    };
+    let floor = 0.5 * threshold / gradient;
+    if previous.is_finite() && previous > 0.0 {
+        (0.9 * (gradient / previous).powi(2))
+            .min(max_forcing)
+            .max(floor)
+    } else {
+        floor.min(max_forcing)
+    }
+}
+
+/// The reduced Hessian with its last factorisation as preconditioner.
+struct FactorPreconditioned<'a> {
+    pattern: &'a HessianPattern,
+    values: &'a [f64],
+    cholesky: &'a mut SparseCholesky,
+}
+
+impl PreconditionedOperator for FactorPreconditioned<'_> {
+    fn apply(&mut self, x: &[f64], y: &mut [f64]) {
+        self.pattern.sym_mul_into(self.values, x, y);
+    }
+
+    fn precondition(&mut self, r: &mut [f64]) {
+        self.cholesky.solve_in_place(r);
     }
 }
 

@@ -7,12 +7,18 @@
 //! - [`newton_disk`]: the 4921-vertex disk (40 rings) of the disk-to-sphere
 //!   scene at a curved state, with one pinned vertex (one Newton
 //!   iteration: assembly, factorisation, solve).
+//! - [`Globe`]: the dynamic disk-to-sphere run on the same disk (thesis
+//!   Table 2.4's "Globe": 5k vertices, Δt = 10⁻⁴ s), for the time of a
+//!   whole implicit Euler step.
 
 use geom_common::assembly::{Assembler, HessianPattern, PsdProjection};
 use geom_common::generators::{self, DiagonalPattern};
 use geom_common::linear_solver::SparseCholesky;
+use geom_common::newton::{IndefiniteHessian, NewtonOptions, NewtonSolve};
 
+use crate::dynamics::{ShellOptions, ShellSimulation, StepReport};
 use crate::error::Result;
+use crate::growth::{RestForms, RestInterpolation, StereographicSphere};
 use crate::{KoiterShell, MidEdgeNormals, ShellRestState, StVK};
 
 /// An energy with the point it is evaluated at.
@@ -133,5 +139,99 @@ impl NewtonIteration {
             .gather_free(&self.grad, &mut self.rhs);
         self.cholesky.solve_in_place(&mut self.rhs);
         Ok(energy)
+    }
+}
+
+/// The globe: the 40-ring unit disk (4921 vertices, 9600 faces) growing into
+/// the sphere of radius ¼ by damped dynamics, as `scenes/disk_to_sphere.toml`
+/// runs it with `solve.mode = "dynamic"`: thickness 10⁻², E = 10⁵, ν = 0.3,
+/// ρ = 1000, η = 10³ (Kelvin–Voigt time 10⁻² s), rest forms ramped from the
+/// flat disk's to the sphere's along the log-metric path over 0.8 s (masses
+/// follow the rest area), Δt = 10⁻⁴ s, each step solved to 10⁻⁶ of its
+/// starting gradient (absolute floor 10⁻⁶), Hessian projected only where it
+/// is indefinite; each Newton iteration factors its Hessian or reuses the
+/// last factor as `solve` says.
+pub struct Globe {
+    sim: ShellSimulation,
+    flat: RestForms,
+    sphere: RestForms,
+    thickness: Vec<f64>,
+    material: Vec<StVK>,
+}
+
+impl Globe {
+    /// Time step Δt (s).
+    pub const DT: f64 = 1e-4;
+    /// Length of the rest-form ramp (s).
+    pub const RAMP_TIME: f64 = 0.8;
+
+    /// The globe at t = 0 (the flat disk at rest).
+    ///
+    /// # Errors
+    /// Mesh generation, rest-state or pattern errors.
+    pub fn new(solve: NewtonSolve) -> Result<Self> {
+        let mesh = generators::disk(1.0, 40)?;
+        let n = mesh.num_faces();
+        let (thickness, material) = (vec![1e-2; n], vec![StVK::new(1e5, 0.3); n]);
+        let flat = RestForms::no_growth(&mesh, MidEdgeNormals::AreaWeighted)?;
+        let sphere = StereographicSphere { radius: 0.25 }.rest_forms(&mesh)?;
+        let rest = flat
+            .clone()
+            .into_rest_state(thickness.clone(), material.clone())?;
+        let options = ShellOptions {
+            density: 1000.0,
+            damping_time: 1e3 / 1e5,
+            newton: NewtonOptions {
+                max_iterations: 300,
+                gradient_tolerance: 1e-6,
+                indefinite: IndefiniteHessian::Project(PsdProjection::Clamp(0.0)),
+                solve,
+                ..NewtonOptions::default()
+            },
+            ..ShellOptions::default()
+        };
+        let energy = KoiterShell::new(&mesh, rest, MidEdgeNormals::AreaWeighted);
+        let x = mesh.flat_positions();
+        let sim = ShellSimulation::try_new(mesh, energy, x, &[], options)?;
+        Ok(Self {
+            sim,
+            flat,
+            sphere,
+            thickness,
+            material,
+        })
+    }
+
+    /// The simulation.
+    pub fn simulation(&self) -> &ShellSimulation {
+        &self.sim
+    }
+
+    /// The simulation, mutable (to evaluate its incremental potential).
+    pub fn simulation_mut(&mut self) -> &mut ShellSimulation {
+        &mut self.sim
+    }
+
+    /// One time step of length [`Self::DT`], the rest forms set to the
+    /// ramp's value at its end.
+    ///
+    /// # Errors
+    /// Newton failures.
+    pub fn step(&mut self) -> Result<StepReport> {
+        let Self {
+            sim,
+            flat,
+            sphere,
+            thickness,
+            material,
+        } = self;
+        sim.step_with(Self::DT, |sim, t| {
+            let w = (t / Self::RAMP_TIME).clamp(0.0, 1.0);
+            let rest = flat
+                .interpolate(sphere, w, RestInterpolation::Log)?
+                .into_rest_state(thickness.clone(), material.clone())?;
+            sim.set_rest_state(rest, true);
+            Ok(())
+        })
     }
 }

@@ -623,10 +623,9 @@ impl ElementEnergy for StepEnergy<'_> {
     fn element_gradient_into(&self, e: usize, x_e: &[f64], grad: &mut [f64]) {
         let faces = self.elastic.num_elements();
         if e < faces {
-            self.elastic.element_gradient_into(e, x_e, grad);
-            if let Some(d) = self.damping {
-                d.add_element_gradient(e, x_e, grad);
-            }
+            grad.fill(0.0);
+            self.elastic
+                .add_pair_derivatives(self.damping, e, x_e, grad, None);
         } else {
             let v = e - faces;
             let m = self.inertia.mass[v];
@@ -644,10 +643,8 @@ impl ElementEnergy for StepEnergy<'_> {
         let faces = self.elastic.num_elements();
         hess.fill(0.0);
         if e < faces {
-            self.elastic.add_element_hessian(e, x_e, &mut hess);
-            if let Some(d) = self.damping {
-                d.add_element_hessian(e, x_e, &mut hess);
-            }
+            self.elastic
+                .add_pair_hessian(self.damping, e, x_e, &mut hess);
         } else {
             let m = self.inertia.mass[e - faces];
             for d in 0..3 {

@@ -547,13 +547,15 @@ impl KoiterShell {
         f: usize,
         x_e: &[f64],
         normals: Option<MidEdgeNormals>,
+        partner: Option<&KoiterShell>,
         grad: &mut SVector<f64, AVERAGED>,
         mut hess: Option<&mut SMatrix<f64, AVERAGED, AVERAGED>>,
     ) -> f64 {
-        let t = self.terms(f);
-        let mat = self.rest.material(f);
         let v = vertex(x_e, 0..3);
-        let stretch = self.stretching(f, &v, grad, hess.as_deref_mut());
+        let mut stretch = self.stretching(f, &v, grad, hess.as_deref_mut());
+        if let Some(other) = partner {
+            stretch += other.stretching(f, &v, grad, hess.as_deref_mut());
+        }
 
         let second = hess.is_some() && self.bending_hessian == BendingHessian::Exact;
         let mut heights = [0.0; 3];
@@ -595,14 +597,16 @@ impl KoiterShell {
                     .copy_from(&gradient.fixed_rows::<3>(3 * k));
             }
         }
-        let db = second_form_from_heights(&heights) - t.b_bar;
-        let moment = mat.norm_sq_gradient(t.a_bar_inv, &db);
-        let dw = Vector3::from_fn(|e, _| {
-            t.bend_scale * moment.component_mul(&matrix(&SECOND_FORM_BASIS[e])).sum()
-        });
+        let b = second_form_from_heights(&heights);
+        let with_weights = hess.is_some();
+        let (mut bend, mut dw, mut weights) = self.bending_terms(f, &b, with_weights);
+        if let Some(other) = partner {
+            let (e, w, k) = other.bending_terms(f, &b, with_weights);
+            (bend, dw, weights) = (bend + e, dw + w, weights + k);
+        }
         *grad += g * dw;
         if let Some(h) = hess {
-            *h += g * self.bending_weights(f, &(t.a_bar_inv * db)) * g.transpose();
+            *h += g * weights * g.transpose();
             for (e, hinge) in hinge_hessians.iter().enumerate() {
                 let Some((hinge_hessian, slots)) = hinge else {
                     continue;
@@ -615,7 +619,31 @@ impl KoiterShell {
                 }
             }
         }
-        stretch + t.bend_scale * mat.norm_sq(t.a_bar_inv, &db)
+        stretch + bend
+    }
+
+    /// The bending energy of face `f` at second form `b`, its derivatives
+    /// Wₑ = ∂E/∂cₑ along the edge heights, and, if `with_weights`, the
+    /// outer-product weights K of [`Self::bending_weights`] (zero otherwise).
+    fn bending_terms(
+        &self,
+        f: usize,
+        b: &Matrix2<f64>,
+        with_weights: bool,
+    ) -> (f64, Vector3<f64>, Matrix3<f64>) {
+        let t = self.terms(f);
+        let mat = self.rest.material(f);
+        let db = b - t.b_bar;
+        let moment = mat.norm_sq_gradient(t.a_bar_inv, &db);
+        let dw = Vector3::from_fn(|e, _| {
+            t.bend_scale * moment.component_mul(&matrix(&SECOND_FORM_BASIS[e])).sum()
+        });
+        let weights = if with_weights {
+            self.bending_weights(f, &(t.a_bar_inv * db))
+        } else {
+            Matrix3::zeros()
+        };
+        (t.bend_scale * mat.norm_sq(t.a_bar_inv, &db), dw, weights)
     }
 
     /// Energy of face `f` with a director operator at compact local DOFs
@@ -628,14 +656,16 @@ impl KoiterShell {
         f: usize,
         x_e: &[f64],
         variant: DirectorVariant,
+        partner: Option<&KoiterShell>,
         grad: &mut SVector<f64, FULL>,
         mut hess: Option<&mut SMatrix<f64, FULL, FULL>>,
     ) -> f64 {
-        let t = self.terms(f);
-        let mat = self.rest.material(f);
         let xf = self.expand(f, x_e);
         let v = vertex(&xf, 0..3);
-        let stretch = self.stretching(f, &v, grad, hess.as_deref_mut());
+        let mut stretch = self.stretching(f, &v, grad, hess.as_deref_mut());
+        if let Some(other) = partner {
+            stretch += other.stretching(f, &v, grad, hess.as_deref_mut());
+        }
 
         let second = hess.is_some() && self.bending_hessian == BendingHessian::Exact;
         let terms = self.director_terms(f, &xf, variant, second);
@@ -645,14 +675,16 @@ impl KoiterShell {
                 g[(full_index(e, k), e)] = d.gradient[k];
             }
         }
-        let db = second_form_from_heights(&terms.each_ref().map(|d| d.value)) - t.b_bar;
-        let moment = mat.norm_sq_gradient(t.a_bar_inv, &db);
-        let dw = Vector3::from_fn(|e, _| {
-            t.bend_scale * moment.component_mul(&matrix(&SECOND_FORM_BASIS[e])).sum()
-        });
+        let b = second_form_from_heights(&terms.each_ref().map(|d| d.value));
+        let with_weights = hess.is_some();
+        let (mut bend, mut dw, mut weights) = self.bending_terms(f, &b, with_weights);
+        if let Some(other) = partner {
+            let (e, w, k) = other.bending_terms(f, &b, with_weights);
+            (bend, dw, weights) = (bend + e, dw + w, weights + k);
+        }
         *grad += g * dw;
         if let Some(h) = hess {
-            *h += g * self.bending_weights(f, &(t.a_bar_inv * db)) * g.transpose();
+            *h += g * weights * g.transpose();
             if second {
                 for (e, d) in terms.iter().enumerate() {
                     for k in 0..13 {
@@ -663,7 +695,7 @@ impl KoiterShell {
                 }
             }
         }
-        stretch + t.bend_scale * mat.norm_sq(t.a_bar_inv, &db)
+        stretch + bend
     }
 
     /// Energy of face `f` at local DOFs `x_e`, adding its gradient to `grad`
@@ -673,8 +705,37 @@ impl KoiterShell {
         f: usize,
         x_e: &[f64],
         grad: &mut [f64],
+        hess: Option<&mut DMatrixViewMut<'_, f64>>,
+    ) -> f64 {
+        self.add_pair_derivatives(None, f, x_e, grad, hess)
+    }
+
+    /// As [`Self::add_element_derivatives`] for the sum of this shell's
+    /// energy and `partner`'s at the same DOFs: a shell on the same mesh
+    /// with the same shape operator and another rest state (the
+    /// Kelvin–Voigt damping energy of [`crate::dynamics`] is one). The
+    /// mid-edge and director operators measure b without the rest state, so
+    /// the edge heights and their derivatives, most of a face's cost, are
+    /// computed once for both; the hinge operator's b depends on the rest
+    /// heights of ā, so its two energies are evaluated one after the other.
+    ///
+    /// # Panics
+    /// In debug builds, if the two shells' shape operators differ.
+    pub fn add_pair_derivatives(
+        &self,
+        partner: Option<&KoiterShell>,
+        f: usize,
+        x_e: &[f64],
+        grad: &mut [f64],
         mut hess: Option<&mut DMatrixViewMut<'_, f64>>,
     ) -> f64 {
+        if let Some(other) = partner {
+            debug_assert_eq!(self.operator, other.operator, "partner's shape operator");
+            if self.operator == ShapeOperator::Hinge {
+                return self.add_pair_derivatives(None, f, x_e, grad, hess.as_deref_mut())
+                    + other.add_pair_derivatives(None, f, x_e, grad, hess);
+            }
+        }
         let n = x_e.len();
         match self.operator {
             ShapeOperator::AveragedMidEdge(_) | ShapeOperator::Hinge => {
@@ -682,7 +743,8 @@ impl KoiterShell {
                 let mut h = hess
                     .as_ref()
                     .map(|_| SMatrix::<f64, AVERAGED, AVERAGED>::zeros());
-                let value = self.averaged_element(f, x_e, self.normals(), &mut g, h.as_mut());
+                let value =
+                    self.averaged_element(f, x_e, self.normals(), partner, &mut g, h.as_mut());
                 for (gi, local) in grad.iter_mut().zip(&g) {
                     *gi += local;
                 }
@@ -695,7 +757,7 @@ impl KoiterShell {
                 let variant = self.operator.director().expect("director operator");
                 let mut g = SVector::<f64, FULL>::zeros();
                 let mut h = hess.as_ref().map(|_| SMatrix::<f64, FULL, FULL>::zeros());
-                let value = self.director_element(f, x_e, variant, &mut g, h.as_mut());
+                let value = self.director_element(f, x_e, variant, partner, &mut g, h.as_mut());
                 let map: [Option<usize>; FULL] = std::array::from_fn(|i| self.compact_index(f, i));
                 for (i, ci) in map.iter().enumerate() {
                     let Some(ci) = *ci else { continue };
@@ -722,8 +784,20 @@ impl KoiterShell {
     /// Adds the Hessian of face `f` at local DOFs `x_e` to `hess` (compact
     /// layout).
     pub fn add_element_hessian(&self, f: usize, x_e: &[f64], hess: &mut DMatrixViewMut<'_, f64>) {
+        self.add_pair_hessian(None, f, x_e, hess);
+    }
+
+    /// Adds the Hessian of face `f` of this shell plus `partner` (as in
+    /// [`Self::add_pair_derivatives`]) at local DOFs `x_e` to `hess`.
+    pub fn add_pair_hessian(
+        &self,
+        partner: Option<&KoiterShell>,
+        f: usize,
+        x_e: &[f64],
+        hess: &mut DMatrixViewMut<'_, f64>,
+    ) {
         let mut grad = [0.0; FULL];
-        self.add_element_derivatives(f, x_e, &mut grad[..x_e.len()], Some(hess));
+        self.add_pair_derivatives(partner, f, x_e, &mut grad[..x_e.len()], Some(hess));
     }
 
     /// Minimises the bending energy over the edge angles with the positions

@@ -5,7 +5,8 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use geom_common::Error;
 use geom_common::assembly::{ElementEnergy, HessianPattern, PsdProjection};
 use geom_common::newton::{
-    Convergence, EnergyObjective, IndefiniteHessian, Newton, NewtonOptions, Objective, minimize,
+    Convergence, EnergyObjective, IndefiniteHessian, Newton, NewtonOptions, NewtonSolve, Objective,
+    minimize,
 };
 use nalgebra::DMatrixViewMut;
 
@@ -390,4 +391,87 @@ fn indefinite_iterations_use_the_projected_hessian_and_need_no_shift() {
     );
     // The factorisation count includes the failed exact attempts.
     assert!(report.factorisations >= report.iterations + report.projections_used);
+}
+
+#[test]
+fn reusing_the_factor_finds_the_same_minimum_with_fewer_factorisations() {
+    // Five solves on one solver: the first from far away, then each from the
+    // last minimiser displaced a little, as consecutive time steps start.
+    let (energy, x0) = spring_system(30, 80, Profile::Quartic, 0.5, 3);
+    let run = |solve| {
+        let mut objective = objective(energy.clone(), x0.len());
+        let mut newton = Newton::new(objective.pattern()).unwrap();
+        let options = NewtonOptions {
+            gradient_tolerance: 1e-10,
+            solve,
+            ..Default::default()
+        };
+        let mut x: Vec<f64> = x0.iter().map(|v| 2.0 * v).collect();
+        let mut reports = Vec::new();
+        for k in 0..5 {
+            if k > 0 {
+                for (i, v) in x.iter_mut().enumerate() {
+                    *v += 1e-3 * ((i * (k + 2)) as f64).sin();
+                }
+            }
+            reports.push(newton.minimize(&mut objective, &mut x, &options).unwrap());
+        }
+        (reports, x)
+    };
+    let (direct, x_direct) = run(NewtonSolve::Factor);
+    let (reused, x_reused) = run(NewtonSolve::REUSE_FACTOR);
+    for r in direct.iter().chain(&reused) {
+        assert!(r.gradient_norm <= 1e-10, "{r:?}");
+    }
+    let max_diff = x_direct
+        .iter()
+        .zip(&x_reused)
+        .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+    assert!(max_diff < 1e-9, "{max_diff:e}");
+    assert!(direct.iter().all(|r| r.cg_iterations == 0));
+    // Every direct iteration factors; the reusing solver factors in the first
+    // solve only as often as its conjugate gradients give up, and the later
+    // solves (starting near the last factor's point) not at all.
+    let factorisations = |reports: &[geom_common::newton::NewtonReport]| {
+        reports.iter().map(|r| r.factorisations).sum::<usize>()
+    };
+    assert!(
+        factorisations(&reused) < factorisations(&direct),
+        "{} vs {}",
+        factorisations(&reused),
+        factorisations(&direct)
+    );
+    assert!(
+        reused[1..].iter().all(|r| r.factorisations == 0),
+        "{reused:?}"
+    );
+    assert!(
+        reused[1..].iter().all(|r| r.cg_iterations > 0),
+        "{reused:?}"
+    );
+}
+
+#[test]
+fn a_reused_factor_falls_back_to_the_projection_where_the_hessian_is_indefinite() {
+    let mut objective = objective(Barrier::new(false), 2);
+    let mut newton = Newton::new(objective.pattern()).unwrap();
+    let options = NewtonOptions {
+        indefinite: IndefiniteHessian::Project(PsdProjection::Abs),
+        solve: NewtonSolve::REUSE_FACTOR,
+        ..Default::default()
+    };
+    // A first solve leaves the factor of the definite Hessian at a minimum.
+    let mut x = vec![0.0, 0.9];
+    newton.minimize(&mut objective, &mut x, &options).unwrap();
+    // From the concave top of the double well, conjugate gradients on the
+    // exact (indefinite) Hessian give up or point uphill: the iteration
+    // factors the projected Hessian instead.
+    let mut x = vec![0.0, 0.2];
+    let report = newton.minimize(&mut objective, &mut x, &options).unwrap();
+    assert!(report.history[0].projected, "{:?}", report.history);
+    assert!(report.factorisations >= 2, "{report:?}");
+    assert!(
+        (x[0] - 0.5).abs() < 1e-8 && (x[1].abs() - 1.0).abs() < 1e-8,
+        "{x:?}"
+    );
 }

@@ -39,6 +39,7 @@
 
 mod augmented_lagrangian;
 
+use geom_common::conjugate_gradient::{ConjugateGradient, PreconditionedOperator};
 use geom_common::linear_solver::{ShiftOptions, ShiftWeights, SparseCholesky};
 use nalgebra::{DMatrix, Matrix3, SymmetricEigen, Vector3};
 use rayon::prelude::*;
@@ -194,7 +195,9 @@ pub struct Projector {
     matrix: Vec<f64>,
     inverse_mass: Vec<Matrix3<f64>>,
     shift: Vec<f64>,
-    krylov: Krylov,
+    cg: ConjugateGradient,
+    /// Per-sample work vector of [`ProjectionOperator`].
+    cg_work: Vec<Vector3<f64>>,
     /// The factor is of a matrix too far from the current one (or of the
     /// fallback's): refactor at the next solve.
     stale: bool,
@@ -625,74 +628,6 @@ impl Layout {
             .for_each(|((o, v), d)| *o = scale * *o + d * v);
     }
 
-    /// Solves `(scale · J Minv Jᵀ + diag(shift)) x = b` by conjugate
-    /// gradients preconditioned with the current factor (of the same
-    /// operator at an earlier iterate), starting from the preconditioned
-    /// right-hand side. Returns the iterations done, or `None` if the
-    /// relative residual `‖r‖/‖b‖` is not below `tolerance` after
-    /// `max_iterations`, or is above 1 at the start.
-    #[allow(clippy::too_many_arguments)]
-    fn preconditioned_cg(
-        &mut self,
-        jacobian: &[f64],
-        inverse_mass: &[Matrix3<f64>],
-        scale: f64,
-        shift: &[f64],
-        b: &[f64],
-        x: &mut [f64],
-        tolerance: f64,
-        max_iterations: usize,
-        work: &mut Krylov,
-    ) -> Option<usize> {
-        let m = b.len();
-        work.resize(m, inverse_mass.len());
-        let Krylov { r, z, p, q, u } = work;
-        let target = tolerance * dot(b, b).sqrt();
-        x.copy_from_slice(b);
-        self.cholesky.solve_in_place(x);
-        self.apply(jacobian, inverse_mass, scale, shift, x, u, q);
-        r.par_iter_mut()
-            .zip(b)
-            .zip(&*q)
-            .for_each(|((r, b), q)| *r = b - q);
-        let initial = dot(r, r).sqrt();
-        if initial <= target {
-            return Some(0);
-        }
-        if initial > target / tolerance {
-            // Worse than δλ = 0: the factor is of a too different matrix
-            // (near the isometric state `A` is nearly singular, and its
-            // near-null space moves with `J`).
-            return None;
-        }
-        z.copy_from_slice(r);
-        self.cholesky.solve_in_place(z);
-        p.copy_from_slice(z);
-        let mut rz = dot(r, z);
-        for k in 1..=max_iterations {
-            self.apply(jacobian, inverse_mass, scale, shift, p, u, q);
-            let pq = dot(p, q);
-            if !(pq > 0.0 && rz.is_finite()) {
-                return None;
-            }
-            let alpha = rz / pq;
-            x.par_iter_mut().zip(&*p).for_each(|(x, p)| *x += alpha * p);
-            r.par_iter_mut().zip(&*q).for_each(|(r, q)| *r -= alpha * q);
-            if dot(r, r).sqrt() <= target {
-                return Some(k);
-            }
-            z.copy_from_slice(r);
-            self.cholesky.solve_in_place(z);
-            let rz_next = dot(r, z);
-            let beta = rz_next / rz;
-            rz = rz_next;
-            p.par_iter_mut()
-                .zip(&*z)
-                .for_each(|(p, z)| *p = z + beta * *p);
-        }
-        None
-    }
-
     fn factor(&mut self, matrix: &[f64]) -> Result<()> {
         self.cholesky.factor_with_shift(
             matrix,
@@ -707,36 +642,34 @@ impl Layout {
     }
 }
 
-/// Length of the chunks of [`dot`].
-const DOT_CHUNK: usize = 2048;
-
-/// `Σ aᵢ bᵢ`, summed per fixed chunk in parallel and then over the chunks in
-/// order, so the result does not depend on the number of threads.
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    let partial: Vec<f64> = a
-        .par_chunks(DOT_CHUNK)
-        .zip(b.par_chunks(DOT_CHUNK))
-        .map(|(a, b)| a.iter().zip(b).map(|(x, y)| x * y).sum())
-        .collect();
-    partial.iter().sum()
+/// `scale · J M̃⁻¹ Jᵀ + diag(shift)` at the current Jacobian, preconditioned
+/// by the layout's last factor (of the same operator at an earlier
+/// iterate).
+struct ProjectionOperator<'a> {
+    layout: &'a mut Layout,
+    jacobian: &'a [f64],
+    inverse_mass: &'a [Matrix3<f64>],
+    scale: f64,
+    shift: &'a [f64],
+    work: &'a mut Vec<Vector3<f64>>,
 }
 
-/// Workspace of [`Layout::preconditioned_cg`].
-#[derive(Default)]
-struct Krylov {
-    r: Vec<f64>,
-    z: Vec<f64>,
-    p: Vec<f64>,
-    q: Vec<f64>,
-    u: Vec<Vector3<f64>>,
-}
+impl PreconditionedOperator for ProjectionOperator<'_> {
+    fn apply(&mut self, x: &[f64], y: &mut [f64]) {
+        self.work.resize(self.inverse_mass.len(), Vector3::zeros());
+        self.layout.apply(
+            self.jacobian,
+            self.inverse_mass,
+            self.scale,
+            self.shift,
+            x,
+            self.work,
+            y,
+        );
+    }
 
-impl Krylov {
-    fn resize(&mut self, rows: usize, samples: usize) {
-        for v in [&mut self.r, &mut self.z, &mut self.p, &mut self.q] {
-            v.resize(rows, 0.0);
-        }
-        self.u.resize(samples, Vector3::zeros());
+    fn precondition(&mut self, r: &mut [f64]) {
+        self.layout.cholesky.solve_in_place(r);
     }
 }
 
@@ -967,23 +900,31 @@ impl Projector {
         stats: &mut ProjectionStats,
     ) -> Result<()> {
         let reuse = options.reuse_factor && !self.stale && layout.cholesky.is_factored();
-        if reuse
-            && let Some(k) = layout.preconditioned_cg(
-                &self.jacobian,
-                &self.inverse_mass,
-                dt2,
-                &self.shift,
+        if reuse {
+            let mut operator = ProjectionOperator {
+                layout: &mut *layout,
+                jacobian: &self.jacobian,
+                inverse_mass: &self.inverse_mass,
+                scale: dt2,
+                shift: &self.shift,
+                work: &mut self.cg_work,
+            };
+            let outcome = self.cg.solve(
+                &mut operator,
                 b,
                 x,
                 options.solver_tolerance,
                 options.max_solver_iterations,
-                &mut self.krylov,
-            )
-        {
-            stats.solver_iterations += k;
-            // Slow convergence: the factor is getting old.
-            self.stale = 2 * k > options.max_solver_iterations;
-            return Ok(());
+            );
+            // Near the isometric state `A` is nearly singular and its
+            // near-null space moves with `J`: an old factor may start worse
+            // than δλ = 0, and then the matrix is refactored.
+            if outcome.converged() {
+                stats.solver_iterations += outcome.iterations;
+                // Slow convergence: the factor is getting old.
+                self.stale = 2 * outcome.iterations > options.max_solver_iterations;
+                return Ok(());
+            }
         }
         layout.assemble(
             &self.jacobian,

@@ -531,6 +531,67 @@ fn one_pass_element_derivatives_equal_the_separate_ones() {
     }
 }
 
+#[test]
+fn pair_derivatives_equal_the_sum_of_the_two_shells() {
+    // The damping energy's pattern: the same mesh and operator, another rest
+    // state. Its derivatives share the edge heights with the elastic ones.
+    let mesh = sheet();
+    let positions = deformed(&mesh, 16);
+    let operators = [
+        ShapeOperator::AveragedMidEdge(MidEdgeNormals::AreaWeighted),
+        ShapeOperator::AveragedMidEdge(MidEdgeNormals::UnitAverage),
+        ShapeOperator::MidEdgeTan,
+        ShapeOperator::MidEdgeSin,
+        ShapeOperator::Hinge,
+    ];
+    let mut rng = Pcg64::seed_from_u64(17);
+    for operator in operators {
+        let first = KoiterShell::with_shape_operator(&mesh, perturbed_rest(&mesh, 18), operator);
+        let mut second = first.clone();
+        second.set_rest_state(perturbed_rest(&mesh, 19));
+        let mut x = first.initial_dofs(&positions);
+        for theta in &mut x[positions.len()..] {
+            *theta = rng.random_range(-0.3..0.3);
+        }
+        for e in 0..first.num_elements() {
+            let x_e = gather(&first, e, &x);
+            let n = x_e.len();
+            let mut grad = vec![0.0; n];
+            let mut hess = nalgebra::DMatrix::zeros(n, n);
+            let value =
+                first.add_element_derivatives(e, &x_e, &mut grad, Some(&mut hess.as_view_mut()))
+                    + second.add_element_derivatives(
+                        e,
+                        &x_e,
+                        &mut grad,
+                        Some(&mut hess.as_view_mut()),
+                    );
+            let mut pair_grad = vec![0.0; n];
+            let mut pair_hess = nalgebra::DMatrix::zeros(n, n);
+            let pair_value = first.add_pair_derivatives(
+                Some(&second),
+                e,
+                &x_e,
+                &mut pair_grad,
+                Some(&mut pair_hess.as_view_mut()),
+            );
+            // Sums in another order: 1e-12 relative.
+            assert!(
+                (&pair_hess - &hess).amax() <= 1e-12 * hess.amax(),
+                "{operator:?} {e}"
+            );
+            let g_scale = grad.iter().fold(0.0f64, |m, g| m.max(g.abs()));
+            for (a, b) in pair_grad.iter().zip(&grad) {
+                assert!((a - b).abs() <= 1e-12 * g_scale, "{operator:?} {e}");
+            }
+            assert!(
+                (pair_value - value).abs() <= 1e-12 * value.abs(),
+                "{operator:?} {e}"
+            );
+        }
+    }
+}
+
 /// A jittered sheet with a valence-3 vertex: face 0 of the grid split into
 /// three around its centroid, so next to the new vertex one vertex is
 /// opposite two edges of a face.
