@@ -5,13 +5,14 @@
 //! little, then costs a few triangular solves and products instead of a
 //! numeric factorisation.
 //!
-//! The iteration starts from the preconditioned right-hand side
-//! $x_0 = P^{-1} b$ (the solution if $P = A$) and stops when
-//! $\|b - A x\|_2 \le \text{tolerance}\cdot\|b\|_2$ ([`CgStop`] says why
-//! else it stopped, so the caller can factor $A$ instead): after
-//! `max_iterations`, when $x_0$ is worse than $x = 0$
-//! ($\|b - A x_0\| > \|b\|$: the preconditioner is of a too different
-//! matrix), or on a direction of non-positive curvature ($A$ is not positive
+//! The iteration starts from $x_0 = 0$ or from the preconditioned
+//! right-hand side $x_0 = P^{-1} b$ (the solution if $P = A$; [`CgStart`])
+//! and stops when $\|b - A x\|_2 \le \text{tolerance}\cdot\|b\|_2$
+//! ([`CgStop`] says why else it stopped, so the caller can factor $A$
+//! instead): after `max_iterations`, when $x_0 = P^{-1}b$ is worse than
+//! $x = 0$ ($\|b - A x_0\| > \|b\|$: the preconditioner is of a too
+//! different matrix), or on a direction of non-positive curvature ($A$ is
+//! not positive
 //! definite). Dot products run in index order, so results do not depend on
 //! the thread count.
 
@@ -24,6 +25,18 @@ pub trait PreconditionedOperator {
     fn precondition(&mut self, r: &mut [f64]);
 }
 
+/// Where [`ConjugateGradient::solve`] starts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CgStart {
+    /// $x_0 = 0$: every iterate decreases $\tfrac12 x^\top A x - b^\top x$
+    /// below its value at 0, and $k$ iterations cost $k$ preconditioner
+    /// applications.
+    Zero,
+    /// $x_0 = P^{-1} b$, checked against $x = 0$; one preconditioner
+    /// application more.
+    Preconditioned,
+}
+
 /// Why [`ConjugateGradient::solve`] stopped.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum CgStop {
@@ -31,7 +44,7 @@ pub enum CgStop {
     Converged,
     /// `max_iterations` were done.
     MaxIterations,
-    /// The start $P^{-1}b$ was worse than $x = 0$.
+    /// The start $P^{-1}b$ was worse than $x = 0$ (or $b$ had a NaN).
     WorseThanZero,
     /// A search direction had $p^\top A p \le 0$ (or a NaN appeared).
     NonPositiveCurvature,
@@ -70,9 +83,9 @@ impl ConjugateGradient {
         Self::default()
     }
 
-    /// Solves $A x = b$ into `x` from $x_0 = P^{-1}b$; says how many
-    /// iterations it took and whether it converged or gave up (module docs).
-    /// `x` holds the last iterate either way.
+    /// Solves $A x = b$ into `x` from `start`; says how many iterations it
+    /// took and whether it converged or gave up (module docs). `x` holds the
+    /// last iterate either way.
     ///
     /// # Panics
     /// If `x` and `b` differ in length.
@@ -82,6 +95,7 @@ impl ConjugateGradient {
         operator: &mut O,
         b: &[f64],
         x: &mut [f64],
+        start: CgStart,
         tolerance: f64,
         max_iterations: usize,
     ) -> CgOutcome {
@@ -98,11 +112,19 @@ impl ConjugateGradient {
         }
         let Self { r, z, p, q } = self;
         let target = tolerance * b_norm;
-        x.copy_from_slice(b);
-        operator.precondition(x);
-        operator.apply(x, q);
-        for ((r, b), q) in r.iter_mut().zip(b).zip(q.iter()) {
-            *r = b - q;
+        match start {
+            CgStart::Zero => {
+                x.fill(0.0);
+                r.copy_from_slice(b);
+            }
+            CgStart::Preconditioned => {
+                x.copy_from_slice(b);
+                operator.precondition(x);
+                operator.apply(x, q);
+                for ((r, b), q) in r.iter_mut().zip(b).zip(q.iter()) {
+                    *r = b - q;
+                }
+            }
         }
         let initial = dot(r, r).sqrt();
         if initial <= target {
@@ -198,17 +220,19 @@ mod tests {
         let n = 30;
         let mut op = laplacian(n, 0.1, 1.0);
         let b: Vec<f64> = (0..n).map(|i| (i as f64 * 0.7).sin()).collect();
-        let mut x = vec![0.0; n];
-        let outcome = ConjugateGradient::new().solve(&mut op, &b, &mut x, 1e-10, n);
-        assert!(
-            outcome.converged() && outcome.iterations <= n,
-            "{outcome:?}"
-        );
-        assert!(outcome.relative_residual <= 1e-10);
-        let mut ax = vec![0.0; n];
-        op.apply(&x, &mut ax);
-        let residual: f64 = ax.iter().zip(&b).map(|(a, b)| (a - b).powi(2)).sum();
-        assert!(residual.sqrt() <= 1e-10 * dot(&b, &b).sqrt());
+        for start in [CgStart::Zero, CgStart::Preconditioned] {
+            let mut x = vec![0.0; n];
+            let outcome = ConjugateGradient::new().solve(&mut op, &b, &mut x, start, 1e-10, n);
+            assert!(
+                outcome.converged() && outcome.iterations <= n,
+                "{start:?} {outcome:?}"
+            );
+            assert!(outcome.relative_residual <= 1e-10);
+            let mut ax = vec![0.0; n];
+            op.apply(&x, &mut ax);
+            let residual: f64 = ax.iter().zip(&b).map(|(a, b)| (a - b).powi(2)).sum();
+            assert!(residual.sqrt() <= 1e-10 * dot(&b, &b).sqrt(), "{start:?}");
+        }
     }
 
     #[test]
@@ -227,8 +251,12 @@ mod tests {
         };
         let b = vec![1.0; n];
         let mut x = vec![0.0; n];
-        let outcome = ConjugateGradient::new().solve(&mut op, &b, &mut x, 1e-12, 10);
+        let mut cg = ConjugateGradient::new();
+        let outcome = cg.solve(&mut op, &b, &mut x, CgStart::Preconditioned, 1e-12, 10);
         assert_eq!((outcome.iterations, outcome.stop), (0, CgStop::Converged));
+        // From zero, one step along P⁻¹b.
+        let outcome = cg.solve(&mut op, &b, &mut x, CgStart::Zero, 1e-12, 10);
+        assert_eq!((outcome.iterations, outcome.stop), (1, CgStop::Converged));
         assert!((x[4] - 0.2).abs() < 1e-15);
     }
 
@@ -239,7 +267,7 @@ mod tests {
         let mut x = vec![0.0; n];
         let mut cg = ConjugateGradient::new();
         let mut stop = |mut op: Dense, tolerance, max| {
-            let outcome = cg.solve(&mut op, &b, &mut x, tolerance, max);
+            let outcome = cg.solve(&mut op, &b, &mut x, CgStart::Preconditioned, tolerance, max);
             (outcome.iterations, outcome.stop)
         };
         assert_eq!(
@@ -258,7 +286,14 @@ mod tests {
             diagonal: vec![1.0, 1.0],
         };
         let mut x = vec![0.0; 2];
-        let outcome = cg.solve(&mut indefinite, &[1.0, 0.3], &mut x, 1e-8, 50);
+        let outcome = cg.solve(
+            &mut indefinite,
+            &[1.0, 0.3],
+            &mut x,
+            CgStart::Preconditioned,
+            1e-8,
+            50,
+        );
         assert_eq!(outcome.stop, CgStop::NonPositiveCurvature, "{outcome:?}");
     }
 }

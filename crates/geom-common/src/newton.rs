@@ -19,7 +19,7 @@
 //!
 //! With [`NewtonSolve::ReuseFactor`] it also keeps the last numeric factor:
 //! an iteration solves $H\,\delta = -g$ with the current, exact $H$ by
-//! conjugate gradients preconditioned with that factor
+//! conjugate gradients from δ = 0 preconditioned with that factor
 //! ([`crate::conjugate_gradient`]), and factors $H$ only when that does not
 //! converge within the iteration budget, meets negative curvature or gives
 //! no descent direction, or when the last solve needed more than half its
@@ -35,7 +35,7 @@
 //! its residual is below $\eta_{\max}\|g_k\|$.
 
 use crate::assembly::{Assembler, ElementEnergy, HessianPattern, PsdProjection};
-use crate::conjugate_gradient::{CgStop, ConjugateGradient, PreconditionedOperator};
+use crate::conjugate_gradient::{CgStart, CgStop, ConjugateGradient, PreconditionedOperator};
 use crate::error::{Error, Result};
 use crate::linear_solver::{ShiftOptions, ShiftOutcome, ShiftWeights, SparseCholesky};
 
@@ -548,6 +548,7 @@ impl Newton {
             &mut operator,
             &self.rhs,
             &mut self.dx_free,
+            CgStart::Zero,
             forcing,
             max_iterations,
         );

@@ -132,6 +132,10 @@ pub struct ShellSimulation {
     minimizer: StepMinimizer,
     options: ShellOptions,
     time: f64,
+    /// The damping energy's shell: a copy of the elastic one made at the
+    /// first damped step, whose rest state each step replaces
+    /// ([`Self::update_damping`]).
+    damping: Option<KoiterShell>,
 }
 
 impl ShellSimulation {
@@ -199,6 +203,7 @@ impl ShellSimulation {
             minimizer,
             options,
             time: 0.0,
+            damping: None,
         })
     }
 
@@ -331,7 +336,7 @@ impl ShellSimulation {
     /// One implicit Euler step of length `dt`, committed only if its Newton
     /// solve succeeds.
     fn implicit_euler(&mut self, dt: f64) -> Result<StepReport> {
-        let damping = self.damping_energy(dt)?;
+        let damped = self.update_damping(dt)?;
         let start = self.positions().to_vec();
         self.set_inertia(dt);
         // Pinned DOFs are removed from the system and keep their value; the
@@ -345,9 +350,9 @@ impl ShellSimulation {
         let mut newton = self.options.newton;
         if self.options.step_relative_tolerance > 0.0 {
             newton.relative_gradient_tolerance = self.options.step_relative_tolerance;
-            newton.gradient_scale = self.free_gradient_norm(&x, damping.as_ref());
+            newton.gradient_scale = self.free_gradient_norm(&x, damped);
         }
-        let report = self.minimize(&mut x, damping.as_ref(), &newton)?;
+        let report = self.minimize(&mut x, damped, &newton)?;
         for (i, v) in self.velocities.iter_mut().enumerate() {
             *v = (x[i] - start[i]) / dt;
         }
@@ -371,11 +376,11 @@ impl ShellSimulation {
     /// state, over the global DOFs ([`Self::dofs`]): what [`Self::step`]
     /// minimises, exposed for derivative checks.
     pub fn incremental_potential(&mut self, dt: f64) -> Result<IncrementalPotential<'_>> {
-        let damping = self.damping_energy(dt)?;
+        let damped = self.update_damping(dt)?;
         self.set_inertia(dt);
         Ok(IncrementalPotential {
             elastic: &self.elastic,
-            damping,
+            damping: self.damping.as_ref().filter(|_| damped),
             inertia: &self.inertia,
         })
     }
@@ -392,7 +397,7 @@ impl ShellSimulation {
         self.inertia.inv_dt2 = 0.0;
         let mut x = self.dofs.clone();
         let newton = self.options.newton;
-        let report = self.minimize(&mut x, None, &newton)?;
+        let report = self.minimize(&mut x, false, &newton)?;
         self.dofs = x;
         self.velocities.iter_mut().for_each(|v| *v = 0.0);
         Ok(self.report(report))
@@ -417,11 +422,11 @@ impl ShellSimulation {
         }
     }
 
-    /// ‖∇Φ(x)‖ over the free DOFs.
-    fn free_gradient_norm(&mut self, x: &[f64], damping: Option<&KoiterShell>) -> f64 {
+    /// ‖∇Φ(x)‖ over the free DOFs, with the damping energy if `damped`.
+    fn free_gradient_norm(&mut self, x: &[f64], damped: bool) -> f64 {
         let energy = StepEnergy {
             elastic: &self.elastic,
-            damping,
+            damping: self.damping.as_ref().filter(|_| damped),
             inertia: &self.inertia,
         };
         let mut g = vec![0.0; x.len()];
@@ -435,15 +440,16 @@ impl ShellSimulation {
             .sqrt()
     }
 
+    /// Minimises Φ (with the damping energy if `damped`) from `x`.
     fn minimize(
         &mut self,
         x: &mut [f64],
-        damping: Option<&KoiterShell>,
+        damped: bool,
         newton: &NewtonOptions,
     ) -> Result<NewtonReport> {
         let energy = StepEnergy {
             elastic: &self.elastic,
-            damping,
+            damping: self.damping.as_ref().filter(|_| damped),
             inertia: &self.inertia,
         };
         let mut objective = StepObjective {
@@ -454,14 +460,15 @@ impl ShellSimulation {
         self.minimizer.minimize(&mut objective, x, newton)
     }
 
-    /// The damping energy for a step of length `dt` from the current state:
-    /// a copy of the elastic energy (same operator and stencils) whose rest
-    /// forms are the current (aⁿ, bⁿ) and whose moduli are scaled per face by
+    /// Sets the damping energy for a step of length `dt` from the current
+    /// state and returns whether there is one (a positive damping time): the
+    /// elastic energy's operator and stencils, with the current (aⁿ, bⁿ) as
+    /// rest forms and the moduli scaled per face by
     /// (η/(E Δt)) √(det ā / det aⁿ).
-    fn damping_energy(&self, dt: f64) -> Result<Option<KoiterShell>> {
+    fn update_damping(&mut self, dt: f64) -> Result<bool> {
         let tau = self.options.damping_time;
         if tau <= 0.0 {
-            return Ok(None);
+            return Ok(false);
         }
         let (a_prev, b_elastic) = self.elastic.forms_at(&self.dofs);
         let rest = self.elastic.rest_state();
@@ -477,7 +484,7 @@ impl ShellSimulation {
             })
             .collect();
         let thickness: Vec<f64> = (0..rest.num_faces()).map(|f| rest.thickness(f)).collect();
-        let mut damping = self.elastic.clone();
+        let damping = self.damping.get_or_insert_with(|| self.elastic.clone());
         let b_prev = if damping.shape_operator() == ShapeOperator::Hinge {
             // The hinge operator's b scales the hinge angles by rest heights
             // of its own ā; measured with aⁿ, so that bⁿ is the damping
@@ -496,7 +503,7 @@ impl ShellSimulation {
         damping.set_rest_state(ShellRestState::try_new(
             a_prev, b_prev, thickness, material,
         )?);
-        Ok(Some(damping))
+        Ok(true)
     }
 }
 
@@ -546,7 +553,7 @@ impl Inertia {
 /// damping), then one element per vertex (inertia and gravity).
 pub struct IncrementalPotential<'a> {
     elastic: &'a KoiterShell,
-    damping: Option<KoiterShell>,
+    damping: Option<&'a KoiterShell>,
     inertia: &'a Inertia,
 }
 
@@ -554,7 +561,7 @@ impl IncrementalPotential<'_> {
     fn energy(&self) -> StepEnergy<'_> {
         StepEnergy {
             elastic: self.elastic,
-            damping: self.damping.as_ref(),
+            damping: self.damping,
             inertia: self.inertia,
         }
     }

@@ -1,7 +1,9 @@
 //! `dreb bench shell`: value + gradient + Hessian assembly throughput of the
-//! Koiter energy on 10k- and 100k-face meshes, and the time of one Newton
-//! iteration (assembly, factorisation, solve) on the 4921-vertex disk, each
-//! with one thread and with all threads. The cases are
+//! Koiter energy on 10k- and 100k-face meshes, the time of one Newton
+//! iteration (assembly, factorisation, solve) on the 4921-vertex disk, and
+//! the time per implicit Euler step of the globe (the same disk growing into
+//! a sphere, Δt = 10⁻⁴ s) with Newton factoring every iteration and reusing
+//! the factor; each with one thread and with all threads. The cases are
 //! [`shell_koiter::benchmark`]'s, the same as `cargo bench -p shell-koiter`.
 
 use std::process::ExitCode;
@@ -9,8 +11,9 @@ use std::time::Instant;
 
 use anyhow::Result;
 use geom_common::assembly::{Assembler, HessianPattern, PsdProjection};
+use geom_common::newton::NewtonSolve;
 use serde::Serialize;
-use shell_koiter::benchmark::{NewtonIteration, bent_grid, newton_disk};
+use shell_koiter::benchmark::{Globe, NewtonIteration, bent_grid, newton_disk};
 
 /// Options of `dreb bench shell`.
 #[derive(Debug, clap::Args)]
@@ -40,6 +43,25 @@ struct Iteration {
     seconds: f64,
 }
 
+/// Globe time steps: the mean over the timed steps.
+#[derive(Debug, Serialize)]
+struct GlobeSteps {
+    /// "factor" or "reuse_factor".
+    solve: &'static str,
+    threads: usize,
+    steps: usize,
+    seconds_per_step: f64,
+    newton_iterations: usize,
+    factorisations: usize,
+    cg_iterations: usize,
+}
+
+/// Untimed globe steps before the timed ones (the first steps from the flat
+/// disk include the first factorisation).
+const GLOBE_WARMUP_STEPS: usize = 5;
+/// Timed globe steps.
+const GLOBE_STEPS: usize = 20;
+
 #[derive(Debug, Serialize)]
 struct Report {
     /// Whether the binary was built with optimisations.
@@ -49,6 +71,7 @@ struct Report {
     load_average: Option<f64>,
     assembly: Vec<Assembly>,
     newton_iteration: Vec<Iteration>,
+    globe_step: Vec<GlobeSteps>,
 }
 
 /// Runs the measurements and prints them.
@@ -67,6 +90,7 @@ pub fn run(args: &ShellBenchArgs) -> Result<ExitCode> {
         load_average: super::load_average(),
         assembly: Vec::new(),
         newton_iteration: Vec::new(),
+        globe_step: Vec::new(),
     };
 
     for faces in [10_000, 100_000] {
@@ -111,12 +135,47 @@ pub fn run(args: &ShellBenchArgs) -> Result<ExitCode> {
         });
     }
 
+    for (name, solve) in [
+        ("factor", NewtonSolve::Factor),
+        ("reuse_factor", NewtonSolve::REUSE_FACTOR),
+    ] {
+        for (pool, &threads) in pools.iter().zip(&thread_counts) {
+            let steps = pool.install(|| globe_steps(name, solve))?;
+            report.globe_step.push(GlobeSteps { threads, ..steps });
+        }
+    }
+
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
         print_table(&report);
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// [`GLOBE_STEPS`] steps of a new globe after [`GLOBE_WARMUP_STEPS`].
+fn globe_steps(name: &'static str, solve: NewtonSolve) -> Result<GlobeSteps> {
+    let mut globe = Globe::new(solve)?;
+    for _ in 0..GLOBE_WARMUP_STEPS {
+        globe.step()?;
+    }
+    let (mut newton_iterations, mut factorisations, mut cg_iterations) = (0, 0, 0);
+    let start = Instant::now();
+    for _ in 0..GLOBE_STEPS {
+        let r = globe.step()?.newton;
+        newton_iterations += r.iterations;
+        factorisations += r.factorisations;
+        cg_iterations += r.cg_iterations;
+    }
+    Ok(GlobeSteps {
+        solve: name,
+        threads: 0,
+        steps: GLOBE_STEPS,
+        seconds_per_step: start.elapsed().as_secs_f64() / GLOBE_STEPS as f64,
+        newton_iterations,
+        factorisations,
+        cg_iterations,
+    })
 }
 
 /// The fastest of `repeats` timed calls, after one untimed warm-up call.
@@ -155,6 +214,25 @@ fn print_table(report: &Report) {
             i.vertices,
             i.threads,
             1e3 * i.seconds
+        );
+    }
+    println!(
+        "Globe time step (4921 vertices, dt = 1e-4 s; mean of {GLOBE_STEPS} steps after {GLOBE_WARMUP_STEPS}; \
+         thesis Table 2.4: 0.5 s on one thread)"
+    );
+    println!(
+        "{:>14} {:>8} {:>14} {:>8} {:>10} {:>8}",
+        "solve", "threads", "time/step [ms]", "newton", "factorise", "cg"
+    );
+    for g in &report.globe_step {
+        println!(
+            "{:>14} {:>8} {:>14.1} {:>8} {:>10} {:>8}",
+            g.solve,
+            g.threads,
+            1e3 * g.seconds_per_step,
+            g.newton_iterations,
+            g.factorisations,
+            g.cg_iterations
         );
     }
 }

@@ -113,6 +113,7 @@ pub fn run(
             max_iterations: scene.solve.max_iterations,
             gradient_tolerance: scene.solve.gradient_tolerance,
             indefinite,
+            solve: scene.solve.newton_solve(),
             ..NewtonOptions::default()
         },
         step_relative_tolerance: scene.solve.step_relative_tolerance,
@@ -156,6 +157,7 @@ pub fn run(
             let mut iterations = Vec::with_capacity(steps);
             let (mut substeps, mut min_dt) = (0, time.dt);
             let (mut shifts, mut projections) = (0, 0);
+            let (mut factorisations, mut cg_iterations) = (0, 0);
             let mut last = None;
             let mut done = 0;
             let progress = Progress::new(steps as u64);
@@ -188,6 +190,8 @@ pub fn run(
                 iterations.push(r.newton.iterations);
                 shifts += r.newton.shifts_used;
                 projections += r.newton.projections_used;
+                factorisations += r.newton.factorisations;
+                cg_iterations += r.newton.cg_iterations;
                 substeps += r.substeps;
                 min_dt = min_dt.min(r.min_dt);
                 done = step + 1;
@@ -216,6 +220,8 @@ pub fn run(
                 "newton_iterations_max": iterations.iter().max(),
                 "hessian_shifts_total": shifts,
                 "hessian_projections_total": projections,
+                "factorisations_total": factorisations,
+                "cg_iterations_total": cg_iterations,
                 "substeps": substeps,
                 "min_dt": min_dt,
                 "wall_time_per_step_seconds": clock.elapsed().as_secs_f64() / done.max(1) as f64,

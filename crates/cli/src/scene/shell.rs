@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Result, bail};
 use geom_common::assembly::PsdProjection;
-use geom_common::newton::IndefiniteHessian;
+use geom_common::newton::{IndefiniteHessian, NewtonSolve};
 use serde::{Deserialize, Serialize};
 
 use super::time::TimeStepping;
@@ -205,6 +205,11 @@ pub struct SolveSpec {
     pub bending_hessian: shell_koiter::BendingHessian,
     /// "newton" or "lbfgs".
     pub solver: SolverKind,
+    /// Newton solves each iteration by conjugate gradients preconditioned
+    /// with the last factorisation and factors only when they fail
+    /// (`geom_common::newton::NewtonSolve::ReuseFactor`); `false`: it
+    /// factors every iteration.
+    pub reuse_factor: bool,
     /// L-BFGS memory m (pairs).
     pub lbfgs_memory: usize,
     /// L-BFGS iterations per solve at most.
@@ -242,6 +247,7 @@ impl Default for SolveSpec {
             psd_projection: HessianProjection::WhenIndefinite,
             bending_hessian: shell_koiter::BendingHessian::Exact,
             solver: SolverKind::Newton,
+            reuse_factor: false,
             lbfgs_memory: 10,
             lbfgs_max_iterations: 10_000,
             rest_ramp_time: 0.0,
@@ -266,6 +272,15 @@ impl SolveSpec {
             HessianProjection::WhenIndefinite => {
                 (PsdProjection::None, IndefiniteHessian::Project(clamp))
             }
+        }
+    }
+
+    /// How Newton solves for its step (`reuse_factor`).
+    pub fn newton_solve(&self) -> NewtonSolve {
+        if self.reuse_factor {
+            NewtonSolve::REUSE_FACTOR
+        } else {
+            NewtonSolve::Factor
         }
     }
 

@@ -39,7 +39,7 @@
 
 mod augmented_lagrangian;
 
-use geom_common::conjugate_gradient::{ConjugateGradient, PreconditionedOperator};
+use geom_common::conjugate_gradient::{CgStart, ConjugateGradient, PreconditionedOperator};
 use geom_common::linear_solver::{ShiftOptions, ShiftWeights, SparseCholesky};
 use nalgebra::{DMatrix, Matrix3, SymmetricEigen, Vector3};
 use rayon::prelude::*;
@@ -913,6 +913,7 @@ impl Projector {
                 &mut operator,
                 b,
                 x,
+                CgStart::Preconditioned,
                 options.solver_tolerance,
                 options.max_solver_iterations,
             );
