@@ -59,12 +59,23 @@
 //! a step on the bunny of `veo_drop_plane`), or succeeds on round-off and
 //! steps arbitrarily far along the null space. The Newton Hessian of such a
 //! free solve (no fixed point, no target) therefore carries the
-//! Levenberg–Marquardt term δ·diag(H), δ = [`RIGID_MODE_DAMPING`], on the
-//! projected Hessian in every iteration:
-//! H + δ·diag(H) is positive definite (H is PSD by construction and
-//! H_jj > 0), the rigid modes get the stiffness δ·H_jj, and a physical mode
-//! of eigenvalue λ converges at the rate δ·H_jj/λ per iteration instead of
-//! quadratically. The energy and its gradient are unchanged, so the
+//! Levenberg–Marquardt term δ·diag(H), δ = [`RIGID_MODE_DAMPING`], on
+//! whichever Hessian H Newton factors, exact or projected
+//! ([`Projection`], as for a held object): the rigid modes get the
+//! stiffness δ·H_jj, and a physical mode of eigenvalue λ converges at the
+//! rate δ·H_jj/λ per iteration instead of quadratically. The projected H is
+//! PSD by construction (H_jj > 0), so H + δ·diag(H) is positive definite.
+//! The exact H at a stable equilibrium of a free body is PSD too, with
+//! exactly the rigid motions that leave E unchanged as its null space (the
+//! translations along the support and the turn about its normal; measured
+//! on the bunny of `veo_drop_plane`: three eigenvalues of order 10⁻¹²
+//! against ≥ 0.07 for the next), so near the solution the damped exact
+//! Hessian factors and Newton converges quadratically; projecting in every
+//! iteration instead made the convergence linear (a factor ≈ 0.74 per
+//! iteration on that bunny at 10 mm, 49–197 iterations a load step against
+//! 6–12, and 81 in the step where it topples). Iterations whose damped
+//! exact Hessian does not factor use the damped projected one. The energy
+//! and its gradient are unchanged, so the
 //! equilibrium is exact. The term is left out when fixed points or targets
 //! hold the object: the meshless discretisation has soft non-rigid modes
 //! (λ far below H_jj) on which it would slow the tight solves of the adjoint
@@ -620,13 +631,7 @@ impl Simulator {
         );
         let held =
             self.object.fixed().iter().any(|&f| f) || loads.targets.iter().any(Option::is_some);
-        // A free object's damped Hessian needs a PSD H (module docs).
-        let projection = if held {
-            self.options.projection
-        } else {
-            Projection::Always
-        };
-        let (energy, indefinite) = match projection {
+        let (energy, indefinite) = match self.options.projection {
             Projection::Always => (projected, IndefiniteHessian::Shift),
             Projection::WhenIndefinite => (
                 self.energy(lame, loads, HessianKind::Exact),

@@ -400,3 +400,121 @@ fn projecting_only_indefinite_iterations_reaches_the_same_equilibrium_in_fewer_i
         always.iterations
     );
 }
+
+#[test]
+fn a_free_tall_block_set_on_a_plane_stays_upright_in_a_stable_equilibrium() {
+    use geom_common::alignment::rigid_alignment;
+    use geom_common::assembly::{Assembler, PsdProjection};
+    use geom_common::sdf::Obstacle;
+    use nalgebra::Rotation3;
+    use veo_quasistatic::{Contact, ElasticObject, ObjectOptions};
+    // A free 2 × 2 × 6 column (3 × 3 × 7 jittered points) with a flat base,
+    // set down on a plane under gravity along −z: held only by the contact
+    // penalty, like the bunny of scenes/veo_drop_plane.toml.
+    let mut points = super::block(3, 3, 7, 0.15, 5);
+    for p in points.iter_mut().filter(|p| p.z < 0.5) {
+        p.z = 0.0;
+    }
+    let n = points.len();
+    let lame = super::unit_lame(n);
+    let object = ElasticObject::try_new(points, lame.clone(), &ObjectOptions::default()).unwrap();
+    let plane_z = 0.05;
+    let solve = |projection, start: &[Vector3<f64>]| {
+        let options = ForwardOptions {
+            gravity: Vector3::new(0.0, 0.0, -0.0075),
+            density: 1.0,
+            projection,
+            contacts: vec![Contact {
+                obstacle: Obstacle::plane(Vector3::new(0.0, 0.0, plane_z), Vector3::z()).unwrap(),
+                stiffness: 1e3,
+            }],
+            ..ForwardOptions::default()
+        };
+        let sim = Simulator::try_new(object.clone(), options).unwrap();
+        let forces = vec![Vector3::zeros(); n];
+        let loads = Loads {
+            forces: &forces,
+            targets: &[],
+        };
+        let mut y = start.to_vec();
+        let report = sim.solve(&lame, &loads, 0, &mut y).unwrap();
+        (sim, report, y)
+    };
+    let rest = object.rest_positions().to_vec();
+    let tilt = |y: &[Vector3<f64>]| {
+        let up = rigid_alignment(&rest, y).rotation * Vector3::z();
+        up.z.clamp(-1.0, 1.0).acos().to_degrees()
+    };
+    let (sim, adaptive, y) = solve(Projection::WhenIndefinite, &rest);
+    let (_, always, y_always) = solve(Projection::Always, &rest);
+    // Upright: the base is flat and the centre of mass above its middle.
+    // The jittered cloud leans a little under its weight, more than in
+    // proportion to the load as it nears self-weight buckling (Greenhill:
+    // g ≈ 7.84 E I / (ρ A h³) ≈ 0.03 for this column, E = 2.5): measured
+    // 0.04°, 0.23°, 0.37° and 1.8° at g = 0.001, 0.005, 0.0075 and 0.02.
+    assert!(tilt(&y) < 1.0, "tilted by {}°", tilt(&y));
+    // The same equilibrium either way, up to the free in-plane rigid motion:
+    // compare shapes after rigid alignment.
+    let fit = rigid_alignment(&y_always, &y);
+    let gap = y_always
+        .iter()
+        .zip(&y)
+        .map(|(a, b)| (fit.apply(a) - b).norm())
+        .fold(0.0, f64::max);
+    assert!(gap < 1e-5, "shapes differ by {gap}");
+    // The damped exact Hessian converges quadratically, the projected one
+    // linearly: measured 3 against 9 iterations; asserted at most half.
+    assert!(
+        2 * adaptive.iterations <= always.iterations,
+        "{adaptive:?} vs {always:?}"
+    );
+    // Stable: the exact Hessian at the solution is positive definite but for
+    // the three rigid motions that leave the energy unchanged (translations
+    // along the plane, the turn about its normal).
+    let forces = vec![Vector3::zeros(); n];
+    let resolved = sim
+        .resolve_loads(
+            &Loads {
+                forces: &forces,
+                targets: &[],
+            },
+            0,
+        )
+        .unwrap();
+    let energy = sim.energy(&lame, &resolved, HessianKind::Exact);
+    let mut assembler = Assembler::new(sim.pattern().clone());
+    let mut values = sim.pattern().new_values();
+    assembler.hessian_into(&energy, &flatten(&y), PsdProjection::None, &mut values);
+    let mut eigenvalues: Vec<f64> = sim
+        .pattern()
+        .to_dense(&values)
+        .symmetric_eigenvalues()
+        .iter()
+        .copied()
+        .collect();
+    eigenvalues.sort_by(f64::total_cmp);
+    let largest = eigenvalues[eigenvalues.len() - 1];
+    assert!(
+        eigenvalues[..3].iter().all(|l| l.abs() < 1e-8 * largest),
+        "{:?}",
+        &eigenvalues[..4]
+    );
+    // Measured: 6·10⁻¹¹ for the third, 0.016 for the fourth (the tilt).
+    assert!(
+        eigenvalues[3] > 1e6 * eigenvalues[2].abs(),
+        "{:?}",
+        &eigenvalues[..4]
+    );
+    // A 3° tilt about the base's edge direction comes back upright.
+    let centre = y.iter().sum::<Vector3<f64>>() / n as f64;
+    let turn = Rotation3::from_axis_angle(&Vector3::x_axis(), 3f64.to_radians());
+    let tilted: Vec<_> = y.iter().map(|p| centre + turn * (p - centre)).collect();
+    assert!(tilt(&tilted) > 2.5);
+    let (_, _, back) = solve(Projection::WhenIndefinite, &tilted);
+    assert!(
+        (tilt(&back) - tilt(&y)).abs() < 0.05,
+        "{}° against {}°",
+        tilt(&back),
+        tilt(&y)
+    );
+}
