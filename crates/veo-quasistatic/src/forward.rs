@@ -81,7 +81,10 @@
 //! (λ far below H_jj) on which it would slow the tight solves of the adjoint
 //! checks to a stall at the energy's rounding floor. A body with no support
 //! at all in a direction a load acts along has no equilibrium, and Newton
-//! fails on it ([`VeoError::ForwardFailed`]). The adjoint solves use the
+//! fails on it ([`VeoError::ForwardFailed`]). A soft free body can also lose
+//! its upright equilibrium as the load grows (it leans ever more under its
+//! weight); Newton then rolls it over to the next minimum in many small
+//! descent steps (docs/veo.md, the 10 mm bunny). The adjoint solves use the
 //! exact Hessian, without the term.
 //!
 //! ## Convergence
