@@ -167,6 +167,22 @@ impl SparseCholesky {
         self.diagonal.len()
     }
 
+    /// Stored entries of the factor (supernodal blocks included).
+    pub fn factor_nnz(&self) -> usize {
+        self.factor_values.len()
+    }
+
+    /// About how many conjugate-gradient iterations preconditioned with the
+    /// factor (a solve with $L$ and $L^\top$, $4\,\mathrm{nnz}(L)$ flops, and
+    /// a product with $A$, $4\,\mathrm{nnz}(A)$) cost as much as one
+    /// numeric factorisation, whose flops are estimated as
+    /// $\mathrm{nnz}(L)^2/n$ (every column of $L$ as long as the average).
+    pub fn iterations_per_factorisation(&self) -> f64 {
+        let n = self.dim().max(1) as f64;
+        let factor = self.factor_nnz() as f64;
+        factor * factor / n / (4.0 * factor + 4.0 * self.nnz() as f64)
+    }
+
     /// Number of stored entries a values array must have.
     pub fn nnz(&self) -> usize {
         self.structure.row_idx().len()

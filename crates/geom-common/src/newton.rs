@@ -23,7 +23,9 @@
 //! ([`crate::conjugate_gradient`]), and factors $H$ only when that does not
 //! converge within the iteration budget, meets negative curvature or gives
 //! no descent direction, or when the last solve needed more than half its
-//! budget (the factor has aged). Consecutive time steps of a dynamic
+//! budget (the factor has aged). The budget is at most half the cost of a
+//! factorisation ([`SparseCholesky::iterations_per_factorisation`]), and
+//! systems where that is less than two iterations always factor. Consecutive time steps of a dynamic
 //! simulation have nearly the same Hessian, so most steps then do no
 //! factorisation at all. The solves are inexact Newton steps. The first
 //! iteration of a solve aims at a residual of half the gradient threshold,
@@ -533,7 +535,12 @@ impl Newton {
         else {
             return false;
         };
-        if self.stale || !self.cholesky.is_factored() {
+        // A solve that gives up should cost at most half a factorisation;
+        // where that allows fewer than two iterations (small or narrow
+        // systems, cheap to factor), factoring is the better deal.
+        let max_iterations =
+            max_iterations.min((0.5 * self.cholesky.iterations_per_factorisation()) as usize);
+        if max_iterations < 2 || self.stale || !self.cholesky.is_factored() {
             return false;
         }
         for (b, g) in self.rhs.iter_mut().zip(&self.grad_free) {

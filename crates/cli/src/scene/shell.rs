@@ -208,8 +208,10 @@ pub struct SolveSpec {
     /// Newton solves each iteration by conjugate gradients preconditioned
     /// with the last factorisation and factors only when they fail
     /// (`geom_common::newton::NewtonSolve::ReuseFactor`); `false`: it
-    /// factors every iteration.
-    pub reuse_factor: bool,
+    /// factors every iteration. By default on for dynamic solves, whose
+    /// consecutive steps have nearly the same Hessian, and off for static
+    /// ones, whose iterates move too far for an old factor to help.
+    pub reuse_factor: Option<bool>,
     /// L-BFGS memory m (pairs).
     pub lbfgs_memory: usize,
     /// L-BFGS iterations per solve at most.
@@ -247,7 +249,7 @@ impl Default for SolveSpec {
             psd_projection: HessianProjection::WhenIndefinite,
             bending_hessian: shell_koiter::BendingHessian::Exact,
             solver: SolverKind::Newton,
-            reuse_factor: false,
+            reuse_factor: None,
             lbfgs_memory: 10,
             lbfgs_max_iterations: 10_000,
             rest_ramp_time: 0.0,
@@ -275,9 +277,10 @@ impl SolveSpec {
         }
     }
 
-    /// How Newton solves for its step (`reuse_factor`).
+    /// How Newton solves for its step (`reuse_factor`, by default on for
+    /// dynamic solves only).
     pub fn newton_solve(&self) -> NewtonSolve {
-        if self.reuse_factor {
+        if self.reuse_factor.unwrap_or(self.mode == SolveMode::Dynamic) {
             NewtonSolve::REUSE_FACTOR
         } else {
             NewtonSolve::Factor
@@ -533,6 +536,30 @@ density = 100.0
             shell_koiter::step_solver::StepSolver::Newton
         );
         assert!(defaults.ground.is_none());
+    }
+
+    #[test]
+    fn factor_reuse_defaults_to_dynamic_solves() {
+        use geom_common::newton::NewtonSolve;
+        let time = "[time]\ndt = 1e-3\nduration = 1e-2\n";
+        let solve = |extra: &str| parse(extra).unwrap().solve.newton_solve();
+        assert_eq!(solve(""), NewtonSolve::Factor);
+        assert_eq!(
+            solve(&format!("[solve]\nmode = \"dynamic\"\n{time}")),
+            NewtonSolve::REUSE_FACTOR
+        );
+        assert_eq!(
+            solve(&format!(
+                "[solve]\nmode = \"dynamic\"\nreuse_factor = false\n{time}"
+            )),
+            NewtonSolve::Factor
+        );
+        assert_eq!(
+            solve("[solve]\nreuse_factor = true\n"),
+            NewtonSolve::REUSE_FACTOR
+        );
+        let err = format!("{:#}", parse("[solve]\nreuse_factor = 1\n").unwrap_err());
+        assert!(err.contains("reuse_factor"), "{err}");
     }
 
     #[test]

@@ -397,9 +397,14 @@ fn indefinite_iterations_use_the_projected_hessian_and_need_no_shift() {
 fn reusing_the_factor_finds_the_same_minimum_with_fewer_factorisations() {
     // Five solves on one solver: the first from far away, then each from the
     // last minimiser displaced a little, as consecutive time steps start.
-    let (energy, x0) = spring_system(30, 80, Profile::Quartic, 0.5, 3);
+    // Enough springs that the factor fills in and a factorisation costs
+    // more than a few conjugate-gradient iterations.
+    let (energy, x0) = spring_system(60, 900, Profile::Quartic, 0.5, 3);
     let run = |solve| {
         let mut objective = objective(energy.clone(), x0.len());
+        let cholesky =
+            geom_common::linear_solver::SparseCholesky::from_pattern(objective.pattern());
+        assert!(cholesky.unwrap().iterations_per_factorisation() >= 8.0);
         let mut newton = Newton::new(objective.pattern()).unwrap();
         let options = NewtonOptions {
             gradient_tolerance: 1e-10,
@@ -453,25 +458,44 @@ fn reusing_the_factor_finds_the_same_minimum_with_fewer_factorisations() {
 
 #[test]
 fn a_reused_factor_falls_back_to_the_projection_where_the_hessian_is_indefinite() {
-    let mut objective = objective(Barrier::new(false), 2);
+    // The double well of `Barrier` on DOFs 0 and 1 of a filled-in spring
+    // system (anchor curvature 1 against the well's −4 at its top).
+    let (springs, x0) = spring_system(60, 900, Profile::Quartic, 0.5, 4);
+    let energy = geom_common::assembly::EnergySum::new(springs, Barrier::new(false));
+    let mut objective = objective(energy, x0.len());
     let mut newton = Newton::new(objective.pattern()).unwrap();
     let options = NewtonOptions {
+        gradient_tolerance: 1e-9,
         indefinite: IndefiniteHessian::Project(PsdProjection::Abs),
         solve: NewtonSolve::REUSE_FACTOR,
         ..Default::default()
     };
-    // A first solve leaves the factor of the definite Hessian at a minimum.
-    let mut x = vec![0.0, 0.9];
+    // A first solve leaves the factor of a definite Hessian at a minimum.
+    let mut x = x0.clone();
+    (x[0], x[1]) = (0.0, 0.9);
     newton.minimize(&mut objective, &mut x, &options).unwrap();
-    // From the concave top of the double well, conjugate gradients on the
-    // exact (indefinite) Hessian give up or point uphill: the iteration
-    // factors the projected Hessian instead.
-    let mut x = vec![0.0, 0.2];
+    // From the concave top of the well, conjugate gradients on the exact,
+    // indefinite Hessian are tried first; they meet the negative curvature
+    // or point uphill, and the iteration factors the projected Hessian.
+    (x[0], x[1]) = (0.0, 0.05);
     let report = newton.minimize(&mut objective, &mut x, &options).unwrap();
+    assert!(report.cg_iterations > 0, "{report:?}");
     assert!(report.history[0].projected, "{:?}", report.history);
-    assert!(report.factorisations >= 2, "{report:?}");
-    assert!(
-        (x[0] - 0.5).abs() < 1e-8 && (x[1].abs() - 1.0).abs() < 1e-8,
-        "{x:?}"
-    );
+    assert!(report.gradient_norm <= 1e-9);
+}
+
+#[test]
+fn small_systems_factor_instead_of_reusing() {
+    // Two DOFs: a factorisation costs less than two conjugate-gradient
+    // iterations, so none is tried.
+    let mut objective = objective(Barrier::new(false), 2);
+    let mut x = vec![0.0, 0.2];
+    let options = NewtonOptions {
+        solve: NewtonSolve::REUSE_FACTOR,
+        ..Default::default()
+    };
+    let report = minimize(&mut objective, &mut x, &options).unwrap();
+    assert_eq!(report.cg_iterations, 0);
+    // Every iteration factored (the shifted ones more than once).
+    assert!(report.factorisations >= report.iterations, "{report:?}");
 }
