@@ -58,6 +58,9 @@ pub struct LbfgsOptions {
     pub relative_gradient_tolerance: f64,
     /// Caller-given force scale of the relative test; `0` disables it.
     pub gradient_scale: f64,
+    /// Also converged below this fraction of the starting gradient norm
+    /// (`0` disables it), as [`NewtonOptions::start_relative_tolerance`].
+    pub start_relative_tolerance: f64,
     /// Fraction $\theta$ of the largest feasible step the line search may
     /// start from.
     pub max_step_fraction: f64,
@@ -77,6 +80,7 @@ impl Default for LbfgsOptions {
             gradient_tolerance: 1e-8,
             relative_gradient_tolerance: 0.0,
             gradient_scale: 0.0,
+            start_relative_tolerance: 0.0,
             max_step_fraction: 0.9,
             line_search: LineSearchOptions::default(),
             scaling: InitialScaling::HessianDiagonal,
@@ -98,6 +102,7 @@ impl LbfgsOptions {
             gradient_tolerance: newton.gradient_tolerance,
             relative_gradient_tolerance: newton.relative_gradient_tolerance,
             gradient_scale: newton.gradient_scale,
+            start_relative_tolerance: newton.start_relative_tolerance,
             max_step_fraction: newton.max_step_fraction,
             line_search: newton.line_search,
             scaling: InitialScaling::default(),
@@ -239,7 +244,7 @@ impl Lbfgs {
         assert_eq!(pattern.num_dofs(), self.grad.len(), "pattern mismatch");
         assert_eq!(pattern.num_free(), self.grad_free.len(), "pattern mismatch");
         assert_eq!(options.memory.get(), self.memory(), "memory mismatch");
-        let threshold = options.gradient_threshold();
+        let mut threshold = options.gradient_threshold();
         let ls = &options.line_search;
         self.head = 0;
         self.stored = 0;
@@ -268,6 +273,9 @@ impl Lbfgs {
 
         for iteration in 0..=options.max_iterations {
             let gradient_norm = norm2(&self.grad_free);
+            if iteration == 0 {
+                threshold = threshold.max(options.start_relative_tolerance * gradient_norm);
+            }
             report.iterations = iteration;
             report.energy = energy;
             report.gradient_norm = gradient_norm;

@@ -61,6 +61,18 @@ pub trait Objective {
     /// Writes the Hessian values at `x` into `values`.
     fn hessian_into(&mut self, x: &[f64], values: &mut [f64]);
 
+    /// $E(x)$, with the gradient into `grad` and the Hessian values into
+    /// `values`, in one pass that shares work between them, if the objective
+    /// has one; `None` (the default) otherwise. Newton starts with it.
+    fn value_gradient_hessian_into(
+        &mut self,
+        _x: &[f64],
+        _grad: &mut [f64],
+        _values: &mut [f64],
+    ) -> Option<f64> {
+        None
+    }
+
     /// Writes the Hessian at `x` assembled from element blocks projected as
     /// `projection` says, and returns `true`; returns `false` (the default)
     /// if the objective has no per-element form to project.
@@ -125,6 +137,20 @@ impl<E: ElementEnergy> Objective for EnergyObjective<E> {
     fn hessian_into(&mut self, x: &[f64], values: &mut [f64]) {
         self.assembler
             .hessian_into(&self.energy, x, self.projection, values)
+    }
+    fn value_gradient_hessian_into(
+        &mut self,
+        x: &[f64],
+        grad: &mut [f64],
+        values: &mut [f64],
+    ) -> Option<f64> {
+        Some(self.assembler.value_gradient_hessian_into(
+            &self.energy,
+            x,
+            self.projection,
+            grad,
+            values,
+        ))
     }
     fn projected_hessian_into(
         &mut self,
@@ -224,6 +250,9 @@ pub struct NewtonOptions {
     /// Caller-given force scale for the relative test, e.g. the norm of the
     /// external load; `0` disables the relative test.
     pub gradient_scale: f64,
+    /// Also converged when $\|g\| \le$ this fraction of the gradient norm
+    /// at the starting point (a time step's own scale); `0` disables it.
+    pub start_relative_tolerance: f64,
     /// Step-size tolerance; `0` disables the step test.
     pub step_tolerance: f64,
     /// Fraction $\theta$ of the largest feasible step the line search may
@@ -248,6 +277,7 @@ impl Default for NewtonOptions {
             gradient_tolerance: 1e-8,
             relative_gradient_tolerance: 0.0,
             gradient_scale: 0.0,
+            start_relative_tolerance: 0.0,
             step_tolerance: 1e-14,
             max_step_fraction: 0.9,
             line_search: LineSearchOptions::default(),
@@ -259,10 +289,19 @@ impl Default for NewtonOptions {
 }
 
 impl NewtonOptions {
-    /// The gradient-norm threshold $\max(\text{abs}, \text{rel}\cdot\text{scale})$.
+    /// The gradient-norm threshold $\max(\text{abs}, \text{rel}\cdot\text{scale})$
+    /// known before the solve (without the start-relative test).
     pub fn gradient_threshold(&self) -> f64 {
         self.gradient_tolerance
             .max(self.relative_gradient_tolerance * self.gradient_scale)
+    }
+
+    /// The threshold of a solve whose starting gradient norm is
+    /// `start_gradient`: [`Self::gradient_threshold`] or, if larger,
+    /// [`Self::start_relative_tolerance`] × `start_gradient`.
+    pub fn threshold_from_start(&self, start_gradient: f64) -> f64 {
+        self.gradient_threshold()
+            .max(self.start_relative_tolerance * start_gradient)
     }
 }
 
@@ -384,10 +423,16 @@ impl Newton {
         assert_eq!(x.len(), self.grad.len(), "x has the wrong length");
         assert_eq!(pattern.num_dofs(), self.grad.len(), "pattern mismatch");
         assert_eq!(pattern.nnz(), self.values.len(), "pattern mismatch");
-        let threshold = options.gradient_threshold();
+        let mut threshold = options.gradient_threshold();
         let ls = &options.line_search;
 
-        let mut energy = objective.value(x);
+        // The first iteration's value, gradient and Hessian in one pass if
+        // the objective has one.
+        let (mut energy, mut hessian_at_x) =
+            match objective.value_gradient_hessian_into(x, &mut self.grad, &mut self.values) {
+                Some(energy) => (energy, true),
+                None => (objective.value(x), false),
+            };
         if !energy.is_finite() {
             return Err(Error::NonFinite {
                 what: "energy",
@@ -410,8 +455,15 @@ impl Newton {
         let mut previous_gradient_norm = f64::NAN;
         let mut step_converged = false;
         for iteration in 0..=options.max_iterations {
-            free_gradient(objective, x, &mut self.grad, &mut self.grad_free)?;
+            if hessian_at_x {
+                gather_free_gradient(objective.pattern(), &self.grad, &mut self.grad_free)?;
+            } else {
+                free_gradient(objective, x, &mut self.grad, &mut self.grad_free)?;
+            }
             let gradient_norm = norm2(&self.grad_free);
+            if iteration == 0 {
+                threshold = options.threshold_from_start(gradient_norm);
+            }
             report.iterations = iteration;
             report.energy = energy;
             report.gradient_norm = gradient_norm;
@@ -435,7 +487,10 @@ impl Newton {
                 break;
             }
 
-            objective.hessian_into(x, &mut self.values);
+            if !hessian_at_x {
+                objective.hessian_into(x, &mut self.values);
+            }
+            hessian_at_x = false;
             check_hessian(&self.values)?;
             let forcing = forcing_term(options, gradient_norm, previous_gradient_norm, threshold);
             previous_gradient_norm = gradient_norm;
@@ -691,7 +746,15 @@ pub(crate) fn free_gradient<O: Objective + ?Sized>(
     grad_free: &mut [f64],
 ) -> Result<()> {
     objective.gradient_into(x, grad);
-    let pattern = objective.pattern();
+    gather_free_gradient(objective.pattern(), grad, grad_free)
+}
+
+/// The free part of `grad` into `grad_free`, checked finite.
+fn gather_free_gradient(
+    pattern: &HessianPattern,
+    grad: &[f64],
+    grad_free: &mut [f64],
+) -> Result<()> {
     pattern.gather_free(grad, grad_free);
     if let Some(i) = grad_free.iter().position(|g| !g.is_finite()) {
         return Err(Error::NonFinite {

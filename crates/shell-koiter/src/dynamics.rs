@@ -347,11 +347,10 @@ impl ShellSimulation {
                 *xi = self.inertia.target[i];
             }
         }
-        let mut newton = self.options.newton;
-        if self.options.step_relative_tolerance > 0.0 {
-            newton.relative_gradient_tolerance = self.options.step_relative_tolerance;
-            newton.gradient_scale = self.free_gradient_norm(&x, damped);
-        }
+        let newton = NewtonOptions {
+            start_relative_tolerance: self.options.step_relative_tolerance,
+            ..self.options.newton
+        };
         let report = self.minimize(&mut x, damped, &newton)?;
         for (i, v) in self.velocities.iter_mut().enumerate() {
             *v = (x[i] - start[i]) / dt;
@@ -420,24 +419,6 @@ impl ShellSimulation {
             substeps: 1,
             min_dt: 0.0,
         }
-    }
-
-    /// ‖∇Φ(x)‖ over the free DOFs, with the damping energy if `damped`.
-    fn free_gradient_norm(&mut self, x: &[f64], damped: bool) -> f64 {
-        let energy = StepEnergy {
-            elastic: &self.elastic,
-            damping: self.damping.as_ref().filter(|_| damped),
-            inertia: &self.inertia,
-        };
-        let mut g = vec![0.0; x.len()];
-        self.assembler.gradient_into(&energy, x, &mut g);
-        let pattern = self.assembler.pattern();
-        g.iter()
-            .enumerate()
-            .filter(|(i, _)| pattern.reduced_index(*i).is_some())
-            .map(|(_, v)| v * v)
-            .sum::<f64>()
-            .sqrt()
     }
 
     /// Minimises Φ (with the damping energy if `damped`) from `x`.
@@ -646,6 +627,23 @@ impl ElementEnergy for StepEnergy<'_> {
         }
     }
 
+    fn element_value_gradient_hessian_into(
+        &self,
+        e: usize,
+        x_e: &[f64],
+        grad: &mut [f64],
+        mut hess: DMatrixViewMut<'_, f64>,
+    ) -> f64 {
+        if e < self.elastic.num_elements() {
+            self.elastic
+                .add_pair_derivatives(self.damping, e, x_e, grad, Some(&mut hess))
+        } else {
+            self.element_gradient_into(e, x_e, grad);
+            self.element_hessian_into(e, x_e, hess);
+            self.element_value(e, x_e)
+        }
+    }
+
     fn element_hessian_into(&self, e: usize, x_e: &[f64], mut hess: DMatrixViewMut<'_, f64>) {
         let faces = self.elastic.num_elements();
         hess.fill(0.0);
@@ -687,6 +685,21 @@ impl Objective for StepObjective<'_> {
     fn hessian_into(&mut self, x: &[f64], values: &mut [f64]) {
         self.assembler
             .hessian_into(&self.energy, x, self.projection, values);
+    }
+
+    fn value_gradient_hessian_into(
+        &mut self,
+        x: &[f64],
+        grad: &mut [f64],
+        values: &mut [f64],
+    ) -> Option<f64> {
+        Some(self.assembler.value_gradient_hessian_into(
+            &self.energy,
+            x,
+            self.projection,
+            grad,
+            values,
+        ))
     }
 
     fn projected_hessian_into(

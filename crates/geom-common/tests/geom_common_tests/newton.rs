@@ -281,6 +281,29 @@ fn relative_gradient_tolerance_uses_caller_scale() {
 }
 
 #[test]
+fn start_relative_tolerance_scales_with_the_starting_gradient() {
+    let (energy, x0) = spring_system(30, 80, Profile::Quartic, 0.5, 1);
+    let start: Vec<f64> = x0.iter().map(|v| 2.0 * v).collect();
+    let solve = |start_relative_tolerance| {
+        let mut objective = objective(energy.clone(), x0.len());
+        let mut x = start.clone();
+        let options = NewtonOptions {
+            gradient_tolerance: 1e-12,
+            start_relative_tolerance,
+            ..Default::default()
+        };
+        minimize(&mut objective, &mut x, &options).unwrap()
+    };
+    let tight = solve(0.0);
+    let g0 = tight.history[0].gradient_norm;
+    let loose = solve(1e-3);
+    assert_eq!(loose.history[0].gradient_norm, g0);
+    assert!(loose.gradient_norm <= 1e-3 * g0, "{loose:?}");
+    assert!(loose.iterations < tight.iterations);
+    assert!(tight.gradient_norm <= 1e-12);
+}
+
+#[test]
 fn nan_gradient_is_a_named_error() {
     let mut objective = objective(Broken { nan_gradient: true }, 2);
     let mut x = vec![1.0, 1.0];
