@@ -53,6 +53,7 @@ use std::path::Path;
 
 use geom_common::TriMesh;
 use nalgebra::{Matrix2, Matrix3x2, Vector2, Vector3};
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::checks::{
@@ -138,9 +139,9 @@ impl RestForms {
                 reason: "the interpolation fraction must lie in [0, 1]",
             });
         }
-        let faces = self.a_bar.iter().zip(&self.b_bar);
+        let faces = self.a_bar.par_iter().zip(&self.b_bar);
         let (a_bar, b_bar) = faces
-            .zip(target.a_bar.iter().zip(&target.b_bar))
+            .zip(target.a_bar.par_iter().zip(&target.b_bar))
             .map(|((a0, b0), (a1, b1))| match how {
                 RestInterpolation::Linear => (a0 * (1.0 - w) + a1 * w, b0 * (1.0 - w) + b1 * w),
                 RestInterpolation::Log => {

@@ -43,7 +43,8 @@ struct Iteration {
     seconds: f64,
 }
 
-/// Globe time steps: the mean over the timed steps.
+/// Globe time steps: the median over the timed steps (robust to the bursts
+/// of other load a shared machine has).
 #[derive(Debug, Serialize)]
 struct GlobeSteps {
     /// "factor" or "reuse_factor".
@@ -160,18 +161,21 @@ fn globe_steps(name: &'static str, solve: NewtonSolve) -> Result<GlobeSteps> {
         globe.step()?;
     }
     let (mut newton_iterations, mut factorisations, mut cg_iterations) = (0, 0, 0);
-    let start = Instant::now();
+    let mut seconds = Vec::with_capacity(GLOBE_STEPS);
     for _ in 0..GLOBE_STEPS {
+        let start = Instant::now();
         let r = globe.step()?.newton;
+        seconds.push(start.elapsed().as_secs_f64());
         newton_iterations += r.iterations;
         factorisations += r.factorisations;
         cg_iterations += r.cg_iterations;
     }
+    seconds.sort_by(f64::total_cmp);
     Ok(GlobeSteps {
         solve: name,
         threads: 0,
         steps: GLOBE_STEPS,
-        seconds_per_step: start.elapsed().as_secs_f64() / GLOBE_STEPS as f64,
+        seconds_per_step: seconds[GLOBE_STEPS / 2],
         newton_iterations,
         factorisations,
         cg_iterations,
@@ -217,7 +221,7 @@ fn print_table(report: &Report) {
         );
     }
     println!(
-        "Globe time step (4921 vertices, dt = 1e-4 s; mean of {GLOBE_STEPS} steps after {GLOBE_WARMUP_STEPS}; \
+        "Globe time step (4921 vertices, dt = 1e-4 s; median of {GLOBE_STEPS} steps after {GLOBE_WARMUP_STEPS}; \
          thesis Table 2.4: 0.5 s on one thread)"
     );
     println!(
