@@ -97,7 +97,9 @@ use std::sync::Mutex;
 
 use geom_common::assembly::{Assembler, ElementEnergy, HessianPattern, PsdProjection};
 use geom_common::linear_solver::SparseCholesky;
-use geom_common::newton::{Convergence, IndefiniteHessian, Newton, NewtonOptions, Objective};
+use geom_common::newton::{
+    Convergence, IndefiniteHessian, Newton, NewtonOptions, NewtonSolve, Objective,
+};
 use geom_common::sdf::{Obstacle, SignedDistance};
 use nalgebra::{DMatrixViewMut, Matrix3, Vector3};
 
@@ -176,6 +178,12 @@ pub struct ForwardOptions {
     pub absolute_tolerance: f64,
     /// Newton iterations allowed.
     pub max_iterations: usize,
+    /// Newton solves each iteration by conjugate gradients preconditioned
+    /// with the workspace's last factorisation (of an earlier frame or
+    /// iteration) and factors only when they fail
+    /// ([`NewtonSolve::ReuseFactor`]); the unrolled derivative's solves
+    /// always factor, since eq. 4.11 differentiates exact Newton steps.
+    pub reuse_factor: bool,
     /// Obstacles with their contact penalties (eq. 4.12–4.13).
     pub contacts: Vec<Contact>,
 }
@@ -185,7 +193,7 @@ impl Default for ForwardOptions {
     /// relative tolerance 10⁻⁷ (tighter
     /// runs into the rounding floor of ‖∇E‖, where Newton stops on its step
     /// test after futile line searches),
-    /// absolute 10⁻¹², 100 iterations, no obstacles.
+    /// absolute 10⁻¹², 100 iterations, factor reuse, no obstacles.
     fn default() -> Self {
         Self {
             gravity: Vector3::zeros(),
@@ -196,6 +204,7 @@ impl Default for ForwardOptions {
             relative_tolerance: 1e-7,
             absolute_tolerance: 1e-12,
             max_iterations: 100,
+            reuse_factor: true,
             contacts: Vec::new(),
         }
     }
@@ -643,12 +652,18 @@ impl Simulator {
                 IndefiniteHessian::Project(PsdProjection::None),
             ),
         };
+        let solve = if self.options.reuse_factor && iterates.is_none() {
+            NewtonSolve::REUSE_FACTOR
+        } else {
+            NewtonSolve::Factor
+        };
         let newton_options = NewtonOptions {
             max_iterations: self.options.max_iterations,
             gradient_tolerance: self.options.absolute_tolerance,
             relative_gradient_tolerance: self.options.relative_tolerance,
             gradient_scale: scale,
             indefinite,
+            solve,
             ..NewtonOptions::default()
         };
         let mut objective = FrameObjective {

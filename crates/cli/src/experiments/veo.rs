@@ -142,6 +142,7 @@ pub fn forward_options(scene: &VeoScene) -> ForwardOptions {
         max_iterations: f.max_iterations,
         projection_floor: f.projection_floor,
         projection: f.psd_projection,
+        reuse_factor: f.reuse_factor,
         density: scene.material.density,
         ..ForwardOptions::default()
     }

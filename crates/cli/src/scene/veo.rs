@@ -230,6 +230,14 @@ pub struct ForwardSpec {
     /// "when_indefinite".
     #[serde(default)]
     pub psd_projection: veo_quasistatic::Projection,
+    /// Newton reuses the last factorisation as a conjugate-gradient
+    /// preconditioner and factors only when that fails.
+    #[serde(default = "default_reuse_factor")]
+    pub reuse_factor: bool,
+}
+
+fn default_reuse_factor() -> bool {
+    true
 }
 
 fn default_attraction() -> f64 {
@@ -253,6 +261,7 @@ impl Default for ForwardSpec {
             max_iterations: default_max_iterations(),
             projection_floor: default_projection_floor(),
             psd_projection: veo_quasistatic::Projection::default(),
+            reuse_factor: default_reuse_factor(),
         }
     }
 }

@@ -365,8 +365,10 @@ fn a_free_object_set_on_a_plane_converges_without_the_shift_fallback() {
 #[test]
 fn projecting_only_indefinite_iterations_reaches_the_same_equilibrium_in_fewer_iterations() {
     let solve = |projection| {
+        // Exact Newton steps (each iteration factored), whose rates differ.
         let options = ForwardOptions {
             projection,
+            reuse_factor: false,
             ..tight()
         };
         let sim = Simulator::try_new(clamped_block(8, 3, 3, 1), options).unwrap();
