@@ -610,3 +610,18 @@ fn finite3(key: &str, v: [f64; 3]) -> Result<()> {
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn forward_reuse_factor_defaults_on_and_parses() {
+        let default: ForwardSpec = toml::from_str("").unwrap();
+        assert!(default.reuse_factor);
+        let off: ForwardSpec = toml::from_str("reuse_factor = false").unwrap();
+        assert!(!off.reuse_factor);
+        let err = toml::from_str::<ForwardSpec>("reuse_factor = \"no\"").unwrap_err();
+        assert!(err.to_string().contains("reuse_factor"), "{err}");
+    }
+}
