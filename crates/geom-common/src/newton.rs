@@ -25,9 +25,9 @@
 //! no descent direction, or when the last solve needed more than half its
 //! budget (the factor has aged). The budget is at most half the cost of a
 //! factorisation ([`SparseCholesky::iterations_per_factorisation`]), and
-//! systems where that is less than two iterations always factor. Consecutive time steps of a dynamic
-//! simulation have nearly the same Hessian, so most steps then do no
-//! factorisation at all. The solves are inexact Newton steps. The first
+//! systems where that is less than two iterations always factor.
+//! Consecutive time steps of a dynamic simulation have nearly the same
+//! Hessian, so most steps then do no factorisation at all. The solves are inexact Newton steps. The first
 //! iteration of a solve aims at a residual of half the gradient threshold,
 //! so that a step that can converge in one iteration (a small time step)
 //! does; later ones aim at the forcing term of Eisenstat and Walker (1996,
@@ -668,9 +668,10 @@ impl Newton {
 }
 
 /// The relative residual a conjugate-gradient solve of this iteration aims
-/// at (module docs): half the gradient threshold relative to $\|g\|$ in
-/// the first iteration, the Eisenstat–Walker term capped at $\eta_{\max}$
-/// (but not below that) in later ones.
+/// at (module docs): half the gradient threshold relative to $\|g\|$ (at
+/// most $\eta_{\max}$) in the first iteration; in later ones the
+/// Eisenstat–Walker term, capped at $\eta_{\max}$ and raised to that half
+/// threshold if below it.
 fn forcing_term(options: &NewtonOptions, gradient: f64, previous: f64, threshold: f64) -> f64 {
     let NewtonSolve::ReuseFactor { max_forcing, .. } = options.solve else {
         return 0.0;

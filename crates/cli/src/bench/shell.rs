@@ -141,8 +141,8 @@ pub fn run(args: &ShellBenchArgs) -> Result<ExitCode> {
         ("reuse_factor", NewtonSolve::REUSE_FACTOR),
     ] {
         for (pool, &threads) in pools.iter().zip(&thread_counts) {
-            let steps = pool.install(|| globe_steps(name, solve))?;
-            report.globe_step.push(GlobeSteps { threads, ..steps });
+            let steps = pool.install(|| globe_steps(name, solve, threads))?;
+            report.globe_step.push(steps);
         }
     }
 
@@ -155,7 +155,7 @@ pub fn run(args: &ShellBenchArgs) -> Result<ExitCode> {
 }
 
 /// [`GLOBE_STEPS`] steps of a new globe after [`GLOBE_WARMUP_STEPS`].
-fn globe_steps(name: &'static str, solve: NewtonSolve) -> Result<GlobeSteps> {
+fn globe_steps(name: &'static str, solve: NewtonSolve, threads: usize) -> Result<GlobeSteps> {
     let mut globe = Globe::new(solve)?;
     for _ in 0..GLOBE_WARMUP_STEPS {
         globe.step()?;
@@ -173,7 +173,7 @@ fn globe_steps(name: &'static str, solve: NewtonSolve) -> Result<GlobeSteps> {
     seconds.sort_by(f64::total_cmp);
     Ok(GlobeSteps {
         solve: name,
-        threads: 0,
+        threads,
         steps: GLOBE_STEPS,
         seconds_per_step: seconds[GLOBE_STEPS / 2],
         newton_iterations,

@@ -427,6 +427,8 @@ fn reusing_the_factor_finds_the_same_minimum_with_fewer_factorisations() {
         let mut objective = objective(energy.clone(), x0.len());
         let cholesky =
             geom_common::linear_solver::SparseCholesky::from_pattern(objective.pattern());
+        // Newton's budget is half this estimate; at 8 it allows 4 iterations,
+        // enough for the displaced starts below.
         assert!(cholesky.unwrap().iterations_per_factorisation() >= 8.0);
         let mut newton = Newton::new(objective.pattern()).unwrap();
         let options = NewtonOptions {

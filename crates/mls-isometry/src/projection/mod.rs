@@ -651,12 +651,11 @@ struct ProjectionOperator<'a> {
     inverse_mass: &'a [Matrix3<f64>],
     scale: f64,
     shift: &'a [f64],
-    work: &'a mut Vec<Vector3<f64>>,
+    work: &'a mut [Vector3<f64>],
 }
 
 impl PreconditionedOperator for ProjectionOperator<'_> {
     fn apply(&mut self, x: &[f64], y: &mut [f64]) {
-        self.work.resize(self.inverse_mass.len(), Vector3::zeros());
         self.layout.apply(
             self.jacobian,
             self.inverse_mass,
@@ -901,6 +900,8 @@ impl Projector {
     ) -> Result<()> {
         let reuse = options.reuse_factor && !self.stale && layout.cholesky.is_factored();
         if reuse {
+            self.cg_work
+                .resize(self.inverse_mass.len(), Vector3::zeros());
             let mut operator = ProjectionOperator {
                 layout: &mut *layout,
                 jacobian: &self.jacobian,

@@ -14,10 +14,11 @@ fn in_pool<T: Send>(threads: usize, f: impl FnOnce() -> T + Send) -> T {
         .install(f)
 }
 
-#[test]
-fn assembly_and_time_steps_are_bitwise_identical_for_one_and_two_threads() {
+/// The unit icosphere (level 3, 642 vertices) with its interior jittered by
+/// `seed`, and its own rest state: h = 0.02, E = 10⁴, ν = 0.3.
+fn jittered_sphere(seed: u64) -> (geom_common::TriMesh, ShellRestState) {
     let mesh =
-        generators::jitter_interior(&generators::icosphere(1.0, 3).unwrap(), 0.3, 4).unwrap();
+        generators::jitter_interior(&generators::icosphere(1.0, 3).unwrap(), 0.3, seed).unwrap();
     let rest = ShellRestState::from_rest_mesh(
         &mesh,
         MidEdgeNormals::AreaWeighted,
@@ -25,6 +26,12 @@ fn assembly_and_time_steps_are_bitwise_identical_for_one_and_two_threads() {
         StVK::new(1e4, 0.3),
     )
     .unwrap();
+    (mesh, rest)
+}
+
+#[test]
+fn assembly_and_time_steps_are_bitwise_identical_for_one_and_two_threads() {
+    let (mesh, rest) = jittered_sphere(4);
     let x: Vec<f64> = mesh
         .positions()
         .iter()
@@ -83,15 +90,7 @@ fn time_steps_reusing_the_factor_match_factoring_and_the_thread_count() {
     use geom_common::newton::{NewtonOptions, NewtonSolve};
     // A damped, jittered sphere falling from a squashed state, pinned at two
     // vertices: 642 vertices, enough fill that the factor is worth reusing.
-    let mesh =
-        generators::jitter_interior(&generators::icosphere(1.0, 3).unwrap(), 0.3, 5).unwrap();
-    let rest = ShellRestState::from_rest_mesh(
-        &mesh,
-        MidEdgeNormals::AreaWeighted,
-        0.02,
-        StVK::new(1e4, 0.3),
-    )
-    .unwrap();
+    let (mesh, rest) = jittered_sphere(5);
     let x: Vec<f64> = mesh
         .positions()
         .iter()
