@@ -5,9 +5,9 @@
 //! little, then costs a few triangular solves and products instead of a
 //! numeric factorisation.
 //!
-//! The iteration starts from $x_0 = 0$ or from the preconditioned
-//! right-hand side $x_0 = P^{-1} b$ (the solution if $P = A$; [`CgStart`])
-//! and stops when $\|b - A x\|_2 \le \text{tolerance}\cdot\|b\|_2$
+//! The iteration starts from $x_0 = 0$, from the preconditioned
+//! right-hand side $x_0 = P^{-1} b$ (the solution if $P = A$), or from the
+//! caller's guess scaled to its best multiple ([`CgStart`]), and stops when $\|b - A x\|_2 \le \text{tolerance}\cdot\|b\|_2$
 //! ([`CgStop`] says why else it stopped, so the caller can factor $A$
 //! instead): after `max_iterations`, when $x_0 = P^{-1}b$ is worse than
 //! $x = 0$ ($\|b - A x_0\| > \|b\|$: the preconditioner is of a too
@@ -35,6 +35,12 @@ pub enum CgStart {
     /// $x_0 = P^{-1} b$, checked against $x = 0$; one preconditioner
     /// application more.
     Preconditioned,
+    /// $x_0 = s\,w$ with $w$ the guess the caller put in `x` (a previous
+    /// solution) and $s = b^\top w / w^\top A w$, which minimises
+    /// $\tfrac12 x^\top A x - b^\top x$ along $w$; $x_0 = 0$ if $s$ is not
+    /// positive or not finite, or if its residual exceeds $\|b\|$. Never
+    /// worse than `Zero`; one product with $A$ more.
+    Guess,
 }
 
 /// Why [`ConjugateGradient::solve`] stopped.
@@ -125,8 +131,28 @@ impl ConjugateGradient {
                     *r = b - q;
                 }
             }
+            CgStart::Guess => {
+                operator.apply(x, q);
+                let s = dot(b, x) / dot(x, q);
+                if s > 0.0 && s.is_finite() {
+                    for (((r, x), b), q) in r.iter_mut().zip(x.iter_mut()).zip(b).zip(q.iter()) {
+                        *x *= s;
+                        *r = b - s * q;
+                    }
+                } else {
+                    x.fill(0.0);
+                    r.copy_from_slice(b);
+                }
+            }
         }
-        let initial = dot(r, r).sqrt();
+        let mut initial = dot(r, r).sqrt();
+        if start == CgStart::Guess && (initial.is_nan() || initial > b_norm) {
+            // Better in energy but not in residual (an ill-conditioned A):
+            // the residual test below would call it worse, so start at 0.
+            x.fill(0.0);
+            r.copy_from_slice(b);
+            initial = b_norm;
+        }
         if initial <= target {
             return done(0, CgStop::Converged, initial);
         }
@@ -220,8 +246,9 @@ mod tests {
         let n = 30;
         let mut op = laplacian(n, 0.1, 1.0);
         let b: Vec<f64> = (0..n).map(|i| (i as f64 * 0.7).sin()).collect();
-        for start in [CgStart::Zero, CgStart::Preconditioned] {
-            let mut x = vec![0.0; n];
+        for start in [CgStart::Zero, CgStart::Preconditioned, CgStart::Guess] {
+            // The guess (used by `Guess` only) is a rough multiple of b.
+            let mut x: Vec<f64> = b.iter().map(|v| 3.0 * v).collect();
             let outcome = ConjugateGradient::new().solve(&mut op, &b, &mut x, start, 1e-10, n);
             assert!(
                 outcome.converged() && outcome.iterations <= n,
@@ -258,6 +285,26 @@ mod tests {
         let outcome = cg.solve(&mut op, &b, &mut x, CgStart::Zero, 1e-12, 10);
         assert_eq!((outcome.iterations, outcome.stop), (1, CgStop::Converged));
         assert!((x[4] - 0.2).abs() < 1e-15);
+    }
+
+    #[test]
+    fn a_guess_is_scaled_to_its_best_multiple_or_dropped() {
+        let n = 30;
+        let mut op = laplacian(n, 0.1, 1.0);
+        let b: Vec<f64> = (0..n).map(|i| (i as f64 * 0.7).sin()).collect();
+        let mut cg = ConjugateGradient::new();
+        let mut exact = vec![0.0; n];
+        cg.solve(&mut op, &b, &mut exact, CgStart::Zero, 1e-14, n);
+        // The exact solution, badly scaled, is recovered with no iteration.
+        let mut x: Vec<f64> = exact.iter().map(|v| -0.01 * v).collect();
+        let outcome = cg.solve(&mut op, &b, &mut x, CgStart::Guess, 1e-10, n);
+        // −0.01·x* points uphill: dropped, so this is the zero start.
+        let from_zero = cg.solve(&mut op, &b, &mut vec![0.0; n], CgStart::Zero, 1e-10, n);
+        assert_eq!(outcome, from_zero);
+        let mut x: Vec<f64> = exact.iter().map(|v| 7.0 * v).collect();
+        let outcome = cg.solve(&mut op, &b, &mut x, CgStart::Guess, 1e-10, n);
+        assert_eq!((outcome.iterations, outcome.stop), (0, CgStop::Converged));
+        assert!(x.iter().zip(&exact).all(|(x, e)| (x - e).abs() < 1e-12));
     }
 
     #[test]

@@ -19,7 +19,7 @@
 //!
 //! With [`NewtonSolve::ReuseFactor`] it also keeps the last numeric factor:
 //! an iteration solves $H\,\delta = -g$ with the current, exact $H$ by
-//! conjugate gradients from δ = 0 preconditioned with that factor
+//! conjugate gradients preconditioned with that factor
 //! ([`crate::conjugate_gradient`]), and factors $H$ only when that does not
 //! converge within the iteration budget, meets negative curvature or gives
 //! no descent direction, or when the last solve needed more than half its
@@ -27,7 +27,12 @@
 //! factorisation ([`SparseCholesky::iterations_per_factorisation`]), and
 //! systems where that is less than two iterations always factor.
 //! Consecutive time steps of a dynamic simulation have nearly the same
-//! Hessian, so most steps then do no factorisation at all. The solves are inexact Newton steps. The first
+//! Hessian, so most steps then do no factorisation at all. Their first
+//! corrections are alike too: the first solve of a run starts from the
+//! previous run's first direction, scaled to its best multiple
+//! ([`CgStart::Guess`]); later solves start from δ = 0.
+//!
+//! The solves are inexact Newton steps. The first
 //! iteration of a solve aims at a residual of half the gradient threshold,
 //! so that a step that can converge in one iteration (a small time step)
 //! does; later ones aim at the forcing term of Eisenstat and Walker (1996,
@@ -371,6 +376,8 @@ pub struct Newton {
     trial: Vec<f64>,
     rhs: Vec<f64>,
     cg: ConjugateGradient,
+    /// The last run's first search direction (reduced; empty before any).
+    first_direction: Vec<f64>,
     /// The factor in `cholesky` has aged: refactor in the next iteration.
     stale: bool,
 }
@@ -392,6 +399,7 @@ impl Newton {
             trial: vec![0.0; n],
             rhs: vec![0.0; m],
             cg: ConjugateGradient::new(),
+            first_direction: Vec::new(),
             stale: false,
         })
     }
@@ -494,7 +502,13 @@ impl Newton {
             check_hessian(&self.values)?;
             let forcing = forcing_term(options, gradient_norm, previous_gradient_norm, threshold);
             previous_gradient_norm = gradient_norm;
-            let reused = self.reuse_factor(objective.pattern(), options, forcing, &mut report);
+            let reused = self.reuse_factor(
+                objective.pattern(),
+                options,
+                forcing,
+                iteration == 0,
+                &mut report,
+            );
             let (mut outcome, mut projected) = (ShiftOutcome::default(), false);
             if !reused {
                 (outcome, projected) = self.factor(objective, x, options)?;
@@ -515,6 +529,9 @@ impl Newton {
                     what: "search direction",
                     index: i,
                 });
+            }
+            if iteration == 0 {
+                self.first_direction.clone_from(&self.dx_free);
             }
             let slope = dot(&self.grad_free, &self.dx_free);
             let fail = |steps| Error::LineSearchFailed {
@@ -576,11 +593,14 @@ impl Newton {
     /// $H\,\delta = -g$ (Hessian values in `self.values`) by conjugate
     /// gradients preconditioned with it, to relative residual `forcing`,
     /// into `self.dx_free`; returns whether that gave a descent direction.
+    /// The `first` iteration of a run starts from the last run's first
+    /// direction.
     fn reuse_factor(
         &mut self,
         pattern: &HessianPattern,
         options: &NewtonOptions,
         forcing: f64,
+        first: bool,
         report: &mut NewtonReport,
     ) -> bool {
         let NewtonSolve::ReuseFactor {
@@ -606,11 +626,17 @@ impl Newton {
             values: &self.values,
             cholesky: &mut self.cholesky,
         };
+        let start = if first && !self.first_direction.is_empty() {
+            self.dx_free.copy_from_slice(&self.first_direction);
+            CgStart::Guess
+        } else {
+            CgStart::Zero
+        };
         let outcome = self.cg.solve(
             &mut operator,
             &self.rhs,
             &mut self.dx_free,
-            CgStart::Zero,
+            start,
             forcing,
             max_iterations,
         );

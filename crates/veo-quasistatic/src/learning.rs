@@ -35,8 +35,12 @@
 //! "deformation gradient" of the vector field a.
 //!
 //! Frames are solved in parallel (rayon); each keeps its own warm start
-//! across epochs (adjoint method). Sums run in frame order, so results do
-//! not depend on the number of threads beyond the solver's round-off.
+//! across epochs (adjoint method). Sums run in frame order. With
+//! `reuse_factor` off, results therefore do not depend on the number of
+//! threads beyond round-off. With it on (the default), a frame's Newton solve
+//! starts from the factor and first direction its pooled workspace carries
+//! from whichever frame used it before, so results agree across thread
+//! counts to the forward tolerance only.
 
 use std::ops::ControlFlow;
 use std::sync::Mutex;

@@ -482,6 +482,58 @@ fn reusing_the_factor_finds_the_same_minimum_with_fewer_factorisations() {
 }
 
 #[test]
+fn a_run_starts_its_conjugate_gradients_from_the_last_runs_first_direction() {
+    // Runs from the minimiser displaced along d, each converging in one
+    // Newton iteration (loose start-relative tolerance). The first run
+    // factors. A repeat of its start, or twice its displacement (nearly the
+    // same correction, doubled: the energy is close to quadratic there),
+    // starts from that direction scaled and needs no conjugate-gradient
+    // iteration; a displacement along another direction does need some.
+    let (energy, x0) = spring_system(60, 900, Profile::Quartic, 0.5, 3);
+    let mut objective = objective(energy, x0.len());
+    let mut minimum = x0.clone();
+    let exact = NewtonOptions {
+        gradient_tolerance: 1e-13,
+        ..Default::default()
+    };
+    minimize(&mut objective, &mut minimum, &exact).unwrap();
+    let options = NewtonOptions {
+        gradient_tolerance: 0.0,
+        start_relative_tolerance: 1e-3,
+        solve: NewtonSolve::REUSE_FACTOR,
+        ..Default::default()
+    };
+    let displaced = |scale: f64, k: usize| -> Vec<f64> {
+        (minimum.iter().enumerate())
+            .map(|(i, v)| v + scale * 1e-5 * ((i * k) as f64).sin())
+            .collect()
+    };
+    let mut newton = Newton::new(objective.pattern()).unwrap();
+    let mut run = |start: Vec<f64>| {
+        let mut x = start;
+        newton.minimize(&mut objective, &mut x, &options).unwrap()
+    };
+    let first = run(displaced(1.0, 3));
+    assert_eq!(
+        (first.iterations, first.factorisations),
+        (1, 1),
+        "{first:?}"
+    );
+    for start in [displaced(1.0, 3), displaced(2.0, 3)] {
+        let report = run(start);
+        assert_eq!(report.iterations, 1, "{report:?}");
+        assert_eq!(
+            (report.factorisations, report.cg_iterations),
+            (0, 0),
+            "{report:?}"
+        );
+    }
+    let other = run(displaced(1.0, 7));
+    assert_eq!(other.factorisations, 0, "{other:?}");
+    assert!(other.cg_iterations > 0, "{other:?}");
+}
+
+#[test]
 fn a_reused_factor_falls_back_to_the_projection_where_the_hessian_is_indefinite() {
     // The double well of `Barrier` on DOFs 0 and 1 of a filled-in spring
     // system (anchor curvature 1 against the well's −4 at its top).
