@@ -257,6 +257,10 @@ pub struct HessianPattern {
     /// entry `(a, b)`, `a ≥ b`, enumerated column by column; `NO_SLOT` if it
     /// touches a removed DOF.
     slots: Vec<u32>,
+    /// For each element, the range `[min, max + 1)` of its slots other than
+    /// `NO_SLOT` (`[0, 0)` if it has none), so that a scatter over part of
+    /// the values array skips the elements that do not reach it.
+    slot_spans: Vec<[u32; 2]>,
 }
 
 impl HessianPattern {
@@ -393,6 +397,16 @@ impl HessianPattern {
                 }
             }
         }
+        let slot_spans = slot_offsets
+            .windows(2)
+            .map(|w| {
+                let valid = slots[w[0]..w[1]].iter().filter(|&&s| s != NO_SLOT);
+                match valid.clone().min().zip(valid.max()) {
+                    Some((&lo, &hi)) => [lo, hi + 1],
+                    None => [0, 0],
+                }
+            })
+            .collect();
 
         let symbolic = SymbolicSparseColMat::new_checked(n, n, col_ptr, None, row_idx);
         Self {
@@ -405,6 +419,7 @@ impl HessianPattern {
             hess_offsets,
             slot_offsets,
             slots,
+            slot_spans,
         }
     }
 
@@ -542,11 +557,16 @@ impl HessianPattern {
             .enumerate()
             .for_each(|(i, part)| {
                 let lo = i * chunk;
-                let mut h_off = 0;
+                let hi = lo + part.len();
+                let base = self.hess_offsets[start];
                 for e in start..end {
+                    let [first, last] = self.slot_spans[e];
+                    if (last as usize) <= lo || (first as usize) >= hi {
+                        continue;
+                    }
                     let n = self.dof_offsets[e + 1] - self.dof_offsets[e];
+                    let h_off = self.hess_offsets[e] - base;
                     let h_e = &h_buf[h_off..h_off + n * n];
-                    h_off += n * n;
                     let mut slots =
                         self.slots[self.slot_offsets[e]..self.slot_offsets[e + 1]].iter();
                     for b in 0..n {
