@@ -39,7 +39,8 @@
 //! choice 2), $\eta_k = 0.9\,(\|g_k\|/\|g_{k-1}\|)^2$ relative to
 //! $\|g_k\|$, capped at $\eta_{\max}$ and again not below half the
 //! threshold. A solve that misses its aim within the budget is still used if
-//! its residual is below $\eta_{\max}\|g_k\|$.
+//! its residual is below $\eta_{\max}\|g_k\|$, unless it started from a
+//! guess (then the factor is refactored at once).
 
 use crate::assembly::{Assembler, ElementEnergy, HessianPattern, PsdProjection};
 use crate::conjugate_gradient::{CgStart, CgStop, ConjugateGradient, PreconditionedOperator};
@@ -646,7 +647,12 @@ impl Newton {
         self.stale = !outcome.converged() || 2 * outcome.iterations > max_iterations;
         let usable = match outcome.stop {
             CgStop::Converged => true,
-            CgStop::MaxIterations => outcome.relative_residual <= max_forcing,
+            // From a guess, the residual bound may owe more to the guess than
+            // to the iteration; and the factor is refactored next iteration
+            // anyway, so factoring now gives the better step for the same cost.
+            CgStop::MaxIterations => {
+                outcome.relative_residual <= max_forcing && start != CgStart::Guess
+            }
             CgStop::WorseThanZero | CgStop::NonPositiveCurvature => false,
         };
         usable && dot(&self.grad_free, &self.dx_free) < 0.0
