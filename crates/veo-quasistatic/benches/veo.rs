@@ -7,7 +7,7 @@
 //! `VEO_BENCH_SPACING` (mm) sets the spacing: 5 (default, about 3k points)
 //! or 2.5 (the full bar, about 23k points).
 
-use criterion::{Criterion, criterion_group, criterion_main};
+use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
 use geom_common::assembly::{Assembler, PsdProjection};
 use geom_common::linear_solver::SparseCholesky;
 use nalgebra::Vector3;
@@ -75,17 +75,30 @@ fn benches(c: &mut Criterion) {
     };
     let mut group = c.benchmark_group(format!("bar_{}_points", sim.object().len()));
     group.sample_size(10);
+    // Each timed solve gets a new simulator: a reused one would carry the
+    // factor and first Newton direction of the previous run of the same
+    // solve. The warm solve's simulator has just solved case 0, as in a
+    // sweep over the load cases.
+    let fresh = || Simulator::try_new(sim.object().clone(), ForwardOptions::default());
+    let rest = sim.object().rest_positions().to_vec();
     group.bench_function("forward_cold", |b| {
-        b.iter(|| {
-            let mut y = sim.object().rest_positions().to_vec();
-            sim.solve(&s.truth, &loads(1), 1, &mut y).expect("solve")
-        })
+        b.iter_batched(
+            || (fresh().expect("simulator"), rest.clone()),
+            |(sim, mut y)| sim.solve(&s.truth, &loads(1), 1, &mut y).expect("solve"),
+            BatchSize::LargeInput,
+        )
     });
     group.bench_function("forward_warm", |b| {
-        b.iter(|| {
-            let mut y = s.observed[0].clone();
-            sim.solve(&s.truth, &loads(1), 1, &mut y).expect("solve")
-        })
+        b.iter_batched(
+            || {
+                let sim = fresh().expect("simulator");
+                let mut y = rest.clone();
+                sim.solve(&s.truth, &loads(0), 0, &mut y).expect("case 0");
+                (sim, y)
+            },
+            |(sim, mut y)| sim.solve(&s.truth, &loads(1), 1, &mut y).expect("solve"),
+            BatchSize::LargeInput,
+        )
     });
     // The parts of one Newton iteration at the equilibrium of case 0.
     let x = veo_quasistatic::forward::flatten(&s.observed[0]);

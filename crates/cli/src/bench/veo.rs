@@ -78,8 +78,15 @@ pub fn run(args: &VeoBenchArgs) -> Result<ExitCode> {
         measurements: Vec::new(),
     };
 
+    // Every repetition of a forward case gets a new simulator: its pooled
+    // workspaces would otherwise carry the factor and first Newton direction
+    // of the previous repetition of the same solve into the next.
+    let new_simulator = || -> Result<Simulator> {
+        let object = bar.clamped_object(truth.clone())?;
+        Ok(Simulator::try_new(object, ForwardOptions::default())?)
+    };
     let mut iterations = 0;
-    let seconds = fastest(args.repeats, || {
+    let seconds = fastest(args.repeats, new_simulator, |sim| {
         let mut y = rest.clone();
         iterations = sim.solve(&truth, &loads(0), 0, &mut y)?.iterations;
         Ok(())
@@ -89,9 +96,15 @@ pub fn run(args: &VeoBenchArgs) -> Result<ExitCode> {
         seconds,
         newton_iterations: iterations,
     });
-    let mut previous = rest.clone();
-    sim.solve(&truth, &loads(0), 0, &mut previous)?;
-    let seconds = fastest(args.repeats, || {
+    // Warm: the simulator has just solved load case 0, as in a sweep over
+    // the load cases.
+    let after_first = || {
+        let sim = new_simulator()?;
+        let mut y = rest.clone();
+        sim.solve(&truth, &loads(0), 0, &mut y)?;
+        Ok((sim, y))
+    };
+    let seconds = fastest(args.repeats, after_first, |(sim, previous)| {
         let mut y = previous.clone();
         iterations = sim.solve(&truth, &loads(1), 1, &mut y)?.iterations;
         Ok(())
@@ -120,12 +133,16 @@ pub fn run(args: &VeoBenchArgs) -> Result<ExitCode> {
     let one = [observation(0)];
     let learner = Learner::try_new(&sim, &one)?;
     learner.loss_gradient(&initial, GradientMethod::Adjoint)?;
-    let seconds = fastest(args.repeats, || {
-        iterations = learner
-            .loss_gradient(&initial, GradientMethod::Adjoint)?
-            .newton_iterations;
-        Ok(())
-    })?;
+    let seconds = fastest(
+        args.repeats,
+        || Ok(()),
+        |()| {
+            iterations = learner
+                .loss_gradient(&initial, GradientMethod::Adjoint)?
+                .newton_iterations;
+            Ok(())
+        },
+    )?;
     report.measurements.push(Measurement {
         name: "adjoint gradient, 1 frame (warm start converged)",
         seconds,
@@ -138,9 +155,9 @@ pub fn run(args: &VeoBenchArgs) -> Result<ExitCode> {
         epochs: 1,
         ..LearningOptions::default()
     };
-    let seconds = fastest(args.repeats, || {
-        // A fresh learner: every frame starts from P₀.
-        let learner = Learner::try_new(&sim, &training)?;
+    // A new simulator and learner: every frame starts from P₀ with no factor.
+    let seconds = fastest(args.repeats, new_simulator, |sim| {
+        let learner = Learner::try_new(sim, &training)?;
         learner.learn(&initial, &options)?;
         Ok(())
     })?;
@@ -158,13 +175,19 @@ pub fn run(args: &VeoBenchArgs) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-/// The fastest of `repeats` timed calls (no warm-up: a cold solve is one of
-/// the cases, and every case is seconds long at the benchmark's sizes).
-fn fastest(repeats: u32, mut f: impl FnMut() -> Result<()>) -> Result<f64> {
+/// The fastest of `repeats` timed calls of `f`, each on a state made by an
+/// untimed `setup` (no warm-up: a cold solve is one of the cases, and every
+/// case is seconds long at the benchmark's sizes).
+fn fastest<S>(
+    repeats: u32,
+    mut setup: impl FnMut() -> Result<S>,
+    mut f: impl FnMut(&mut S) -> Result<()>,
+) -> Result<f64> {
     let mut best = f64::INFINITY;
     for _ in 0..repeats {
+        let mut state = setup()?;
         let start = Instant::now();
-        f()?;
+        f(&mut state)?;
         best = best.min(start.elapsed().as_secs_f64());
     }
     Ok(best)
