@@ -383,6 +383,11 @@ pub struct ForwardReport {
     /// Whether the run stopped on the step-size test rather than the
     /// gradient test (the gradient then sits at its rounding floor).
     pub stopped_on_step: bool,
+    /// Numeric factorisations of the Hessian, shifted ones included.
+    pub factorisations: usize,
+    /// Conjugate-gradient iterations with a reused factor
+    /// ([`ForwardOptions::reuse_factor`]).
+    pub cg_iterations: usize,
 }
 
 /// Buffers and factorisations of one solve at a time.
@@ -578,11 +583,24 @@ impl Simulator {
         frame: usize,
         positions: &mut [Vector3<f64>],
     ) -> Result<ForwardReport> {
-        self.check_state(lame, frame, positions)?;
         let mut ws = self.take_workspace()?;
-        let result = self.newton_solve(&mut ws, lame, loads, frame, positions, None);
+        let result = self.solve_in(&mut ws, lame, loads, frame, positions);
         self.return_workspace(ws);
-        result.map(|(report, _)| report)
+        result
+    }
+
+    /// [`solve_resolved`](Self::solve_resolved) in the given workspace.
+    pub(crate) fn solve_in(
+        &self,
+        ws: &mut Workspace,
+        lame: &LameField,
+        loads: &ResolvedLoads,
+        frame: usize,
+        positions: &mut [Vector3<f64>],
+    ) -> Result<ForwardReport> {
+        self.check_state(lame, frame, positions)?;
+        self.newton_solve(ws, lame, loads, frame, positions, None)
+            .map(|(report, _)| report)
     }
 
     pub(crate) fn check_state(
@@ -686,6 +704,8 @@ impl Simulator {
             tolerance: newton_options.gradient_threshold(),
             shifts_used: report.shifts_used,
             stopped_on_step: report.converged == Convergence::StepSize,
+            factorisations: report.factorisations,
+            cg_iterations: report.cg_iterations,
         };
         Ok((forward, step_lengths))
     }
@@ -707,10 +727,16 @@ impl Simulator {
         sum.sqrt()
     }
 
+    /// A pooled workspace, or a new one if the pool is empty.
     pub(crate) fn take_workspace(&self) -> Result<Workspace> {
-        if let Some(ws) = self.pool.lock().expect("workspace pool").pop() {
-            return Ok(ws);
+        match self.pool.lock().expect("workspace pool").pop() {
+            Some(ws) => Ok(ws),
+            None => self.new_workspace(),
         }
+    }
+
+    /// A new workspace: no factorisation, no Newton direction carried.
+    pub(crate) fn new_workspace(&self) -> Result<Workspace> {
         Ok(Workspace {
             assembler: Assembler::new(self.pattern.clone()),
             newton: Newton::new(&self.pattern)?,

@@ -35,12 +35,14 @@
 //! "deformation gradient" of the vector field a.
 //!
 //! Frames are solved in parallel (rayon); each keeps its own warm start
-//! across epochs (adjoint method). Sums run in frame order. With
-//! `reuse_factor` off, results therefore do not depend on the number of
-//! threads beyond round-off. With it on (the default), a frame's Newton solve
-//! starts from the factor and first direction its pooled workspace carries
-//! from whichever frame used it before, so results agree across thread
-//! counts to the forward tolerance only.
+//! across epochs (adjoint method). A Newton workspace carries its last
+//! factorisation and first direction from one solve to the next (factor
+//! reuse), so which frames share one must not depend on scheduling: the
+//! learner's frames are cut into [`WORKSPACE_LANES`] runs of consecutive
+//! frames (neighbouring loads, whose factors and directions are alike), each
+//! run always solved in its own workspace, in order, the runs in parallel.
+//! Sums run in frame order. Results are therefore the same for any number of
+//! threads.
 
 use std::ops::ControlFlow;
 use std::sync::Mutex;
@@ -239,7 +241,16 @@ struct TrainingFrame<'a> {
 pub struct Learner<'s> {
     simulator: &'s Simulator,
     frames: Vec<TrainingFrame<'s>>,
+    /// Workspace `l` solves the `l`-th of `L` consecutive runs of frames
+    /// (module docs).
+    lanes: Vec<Mutex<Workspace>>,
 }
+
+/// Number of Newton workspaces a [`Learner`] spreads its frames over (at
+/// most one per frame): the parallelism of a learning pass, and its memory,
+/// each workspace holding two factorisations of the object's Hessian. Fixed,
+/// not the thread count, so that results do not depend on the latter.
+pub const WORKSPACE_LANES: usize = 4;
 
 impl<'s> Learner<'s> {
     /// A learner on `observations`, validated against the simulator's object.
@@ -281,7 +292,32 @@ impl<'s> Learner<'s> {
                 warm: Mutex::new(simulator.object().rest_positions().to_vec()),
             });
         }
-        Ok(Self { simulator, frames })
+        let lanes = (0..WORKSPACE_LANES.min(frames.len()))
+            .into_par_iter()
+            .map(|_| simulator.new_workspace().map(Mutex::new))
+            .collect::<Result<_>>()?;
+        Ok(Self {
+            simulator,
+            frames,
+            lanes,
+        })
+    }
+
+    /// `f` on every frame, each in its own lane's workspace (module docs);
+    /// the results in frame order.
+    fn map_frames<T: Send>(
+        &self,
+        f: impl Fn(&mut Workspace, &TrainingFrame<'s>) -> Result<T> + Sync,
+    ) -> Vec<Result<T>> {
+        let per_lane = self.frames.len().div_ceil(self.lanes.len());
+        let results: Vec<Vec<Result<T>>> = (self.lanes.par_iter())
+            .zip(self.frames.par_chunks(per_lane))
+            .map(|(ws, frames)| {
+                let mut ws = ws.lock().expect("workspace lane");
+                frames.iter().map(|frame| f(&mut ws, frame)).collect()
+            })
+            .collect();
+        results.into_iter().flatten().collect()
     }
 
     /// Number of training frames.
@@ -299,18 +335,14 @@ impl<'s> Learner<'s> {
     /// # Errors
     /// As [`Simulator::solve`].
     pub fn loss(&self, lame: &LameField) -> Result<f64> {
-        let losses: Vec<Result<f64>> = self
-            .frames
-            .par_iter()
-            .map(|f| {
-                let mut y = f.warm.lock().expect("warm start").clone();
-                self.simulator
-                    .solve_resolved(lame, &f.loads, f.observation.frame, &mut y)?;
-                let loss = self.frame_loss(f, &y);
-                *f.warm.lock().expect("warm start") = y;
-                Ok(loss)
-            })
-            .collect();
+        let losses = self.map_frames(|ws, f| {
+            let mut y = f.warm.lock().expect("warm start").clone();
+            self.simulator
+                .solve_in(ws, lame, &f.loads, f.observation.frame, &mut y)?;
+            let loss = self.frame_loss(f, &y);
+            *f.warm.lock().expect("warm start") = y;
+            Ok(loss)
+        });
         losses.into_iter().sum()
     }
 
@@ -323,19 +355,10 @@ impl<'s> Learner<'s> {
     pub fn loss_gradient(&self, lame: &LameField, method: GradientMethod) -> Result<LossGradient> {
         self.simulator
             .check_state(lame, 0, self.simulator.object().rest_positions())?;
-        let results: Vec<Result<FrameGradient>> = self
-            .frames
-            .par_iter()
-            .map(|f| {
-                let mut ws = self.simulator.take_workspace()?;
-                let result = match method {
-                    GradientMethod::Adjoint => self.adjoint_frame(&mut ws, lame, f),
-                    GradientMethod::Unrolled => self.unrolled_frame(&mut ws, lame, f),
-                };
-                self.simulator.return_workspace(ws);
-                result
-            })
-            .collect();
+        let results = self.map_frames(|ws, f| match method {
+            GradientMethod::Adjoint => self.adjoint_frame(ws, lame, f),
+            GradientMethod::Unrolled => self.unrolled_frame(ws, lame, f),
+        });
         let n = self.simulator.object().len();
         let mut total = LossGradient {
             loss: 0.0,

@@ -54,7 +54,7 @@ pub use forward::{
 };
 pub use learning::{
     EpochState, GradientMethod, Grouping, Learner, LearningOptions, LearningReport, LossGradient,
-    Observation, Optimizer,
+    Observation, Optimizer, WORKSPACE_LANES,
 };
 pub use material::{LameField, LameParameters};
 pub use object::{ElasticObject, ObjectOptions};

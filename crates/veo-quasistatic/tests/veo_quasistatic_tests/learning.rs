@@ -4,7 +4,8 @@
 use geom_common::testing::random_direction;
 use nalgebra::Vector3;
 use veo_quasistatic::{
-    GradientMethod, Grouping, LameField, Learner, LearningOptions, Loads, Observation, Simulator,
+    ForwardOptions, GradientMethod, Grouping, LameField, Learner, LearningOptions, Loads,
+    Observation, Simulator, WORKSPACE_LANES,
 };
 
 use super::{clamped_block, end_forces, tight};
@@ -437,4 +438,55 @@ fn epoch_observer_stops_the_run_after_k_epochs() {
         report.lame.get(0).young() > start.young(),
         "moved towards the truth"
     );
+}
+
+#[test]
+fn learning_passes_with_factor_reuse_do_not_depend_on_the_thread_count() {
+    // Large enough that Newton reuses its factor (checked below), and more
+    // frames than workspace lanes, so that lanes carry factors and first
+    // directions from frame to frame as well as from pass to pass.
+    let sim = Simulator::try_new(clamped_block(12, 4, 4, 21), ForwardOptions::default()).unwrap();
+    let n = sim.object().len();
+    let frames = WORKSPACE_LANES + 3;
+    let forces: Vec<Vec<Vector3<f64>>> = (0..frames)
+        .map(|k| end_forces(&sim, 0.01 * k as f64, -0.01 - 0.004 * k as f64))
+        .collect();
+    let truth = field(n, |i| (0.8 + 0.002 * i as f64, 1.2));
+    let observed = observe(&sim, &truth, &forces);
+    let mut y = sim.object().rest_positions().to_vec();
+    let reports: Vec<_> = (0..2)
+        .map(|t| {
+            let loads = Loads {
+                forces: &forces[t],
+                targets: &[],
+            };
+            sim.solve(&truth, &loads, t, &mut y).unwrap()
+        })
+        .collect();
+    assert!(reports[1].cg_iterations > 0, "{reports:?}");
+
+    let pass = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let learner = Learner::try_new(&sim, &observations(&forces, &observed)).unwrap();
+            let mut out = Vec::new();
+            for scale in [1.0, 1.1, 0.9] {
+                let lame = field(n, |i| (scale, scale + 0.001 * i as f64));
+                let g = learner
+                    .loss_gradient(&lame, GradientMethod::Adjoint)
+                    .unwrap();
+                out.push(g.loss);
+                out.extend(g.d_mu.iter().chain(&g.d_lambda));
+                out.push(learner.loss(&lame).unwrap());
+            }
+            out
+        })
+    };
+    let one = pass(1);
+    // Bitwise: frames never change workspace, and sums run in frame order.
+    assert_eq!(one, pass(2));
+    assert_eq!(one, pass(3));
 }
