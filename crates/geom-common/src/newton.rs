@@ -32,15 +32,15 @@
 //! previous run's first direction, scaled to its best multiple
 //! ([`CgStart::Guess`]); later solves start from δ = 0.
 //!
-//! The solves are inexact Newton steps. The first
-//! iteration of a solve aims at a residual of half the gradient threshold,
-//! so that a step that can converge in one iteration (a small time step)
-//! does; later ones aim at the forcing term of Eisenstat and Walker (1996,
-//! choice 2), $\eta_k = 0.9\,(\|g_k\|/\|g_{k-1}\|)^2$ relative to
-//! $\|g_k\|$, capped at $\eta_{\max}$ and again not below half the
-//! threshold. A solve that misses its aim within the budget is still used if
-//! its residual is below $\eta_{\max}\|g_k\|$, unless it started from a
-//! guess (then the factor is refactored at once).
+//! The solves are inexact Newton steps. The first iteration of a solve aims
+//! at a residual of half the gradient threshold, so that a step that can
+//! converge in one iteration (a small time step) does; later ones aim at
+//! the forcing term of Eisenstat and Walker (1996, choice 2),
+//! $\eta_k = 0.9\,(\|g_k\|/\|g_{k-1}\|)^2$ relative to $\|g_k\|$, capped
+//! at $\eta_{\max}$ and again not below half the threshold. A solve that
+//! misses its aim within the budget is still used if its residual is below
+//! $\eta_{\max}\|g_k\|$, unless it started from a guess (then the factor
+//! is refactored at once).
 
 use crate::assembly::{Assembler, ElementEnergy, HessianPattern, PsdProjection};
 use crate::conjugate_gradient::{CgStart, CgStop, ConjugateGradient, PreconditionedOperator};
