@@ -7,7 +7,8 @@
 //!
 //! The iteration starts from $x_0 = 0$, from the preconditioned
 //! right-hand side $x_0 = P^{-1} b$ (the solution if $P = A$), or from the
-//! caller's guess scaled to its best multiple ([`CgStart`]), and stops when $\|b - A x\|_2 \le \text{tolerance}\cdot\|b\|_2$
+//! caller's guess scaled to its best multiple ([`CgStart`]), and stops when
+//! $\|b - A x\|_2 \le \text{tolerance}\cdot\|b\|_2$
 //! ([`CgStop`] says why else it stopped, so the caller can factor $A$
 //! instead): after `max_iterations`, when $x_0 = P^{-1}b$ is worse than
 //! $x = 0$ ($\|b - A x_0\| > \|b\|$: the preconditioner is of a too
@@ -134,25 +135,20 @@ impl ConjugateGradient {
             CgStart::Guess => {
                 operator.apply(x, q);
                 let s = dot(b, x) / dot(x, q);
-                if s > 0.0 && s.is_finite() {
-                    for (((r, x), b), q) in r.iter_mut().zip(x.iter_mut()).zip(b).zip(q.iter()) {
-                        *x *= s;
-                        *r = b - s * q;
-                    }
-                } else {
+                for (((r, x), b), q) in r.iter_mut().zip(x.iter_mut()).zip(b).zip(q.iter()) {
+                    *x *= s;
+                    *r = b - s * q;
+                }
+                // Start at 0 instead if s w is no descent multiple, or is
+                // better in energy but not in residual (an ill-conditioned
+                // A), which the test below would call worse than 0.
+                if !(s > 0.0 && s.is_finite() && dot(r, r).sqrt() <= b_norm) {
                     x.fill(0.0);
                     r.copy_from_slice(b);
                 }
             }
         }
-        let mut initial = dot(r, r).sqrt();
-        if start == CgStart::Guess && (initial.is_nan() || initial > b_norm) {
-            // Better in energy but not in residual (an ill-conditioned A):
-            // the residual test below would call it worse, so start at 0.
-            x.fill(0.0);
-            r.copy_from_slice(b);
-            initial = b_norm;
-        }
+        let initial = dot(r, r).sqrt();
         if initial <= target {
             return done(0, CgStop::Converged, initial);
         }
@@ -295,12 +291,14 @@ mod tests {
         let mut cg = ConjugateGradient::new();
         let mut exact = vec![0.0; n];
         cg.solve(&mut op, &b, &mut exact, CgStart::Zero, 1e-14, n);
-        // The exact solution, badly scaled, is recovered with no iteration.
+        // −0.01·x* points uphill: dropped, so this is the zero start.
         let mut x: Vec<f64> = exact.iter().map(|v| -0.01 * v).collect();
         let outcome = cg.solve(&mut op, &b, &mut x, CgStart::Guess, 1e-10, n);
-        // −0.01·x* points uphill: dropped, so this is the zero start.
         let from_zero = cg.solve(&mut op, &b, &mut vec![0.0; n], CgStart::Zero, 1e-10, n);
         assert_eq!(outcome, from_zero);
+        // The exact solution, badly scaled, is recovered with no iteration:
+        // s = 1/7 to round-off, so x matches x* (entries O(1), solved to a
+        // 1e-14 residual) far inside 1e-12.
         let mut x: Vec<f64> = exact.iter().map(|v| 7.0 * v).collect();
         let outcome = cg.solve(&mut op, &b, &mut x, CgStart::Guess, 1e-10, n);
         assert_eq!((outcome.iterations, outcome.stop), (0, CgStop::Converged));

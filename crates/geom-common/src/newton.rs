@@ -531,7 +531,7 @@ impl Newton {
                     index: i,
                 });
             }
-            if iteration == 0 {
+            if iteration == 0 && matches!(options.solve, NewtonSolve::ReuseFactor { .. }) {
                 self.first_direction.clone_from(&self.dx_free);
             }
             let slope = dot(&self.grad_free, &self.dx_free);

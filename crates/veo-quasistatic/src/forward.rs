@@ -583,24 +583,11 @@ impl Simulator {
         frame: usize,
         positions: &mut [Vector3<f64>],
     ) -> Result<ForwardReport> {
-        let mut ws = self.take_workspace()?;
-        let result = self.solve_in(&mut ws, lame, loads, frame, positions);
-        self.return_workspace(ws);
-        result
-    }
-
-    /// [`solve_resolved`](Self::solve_resolved) in the given workspace.
-    pub(crate) fn solve_in(
-        &self,
-        ws: &mut Workspace,
-        lame: &LameField,
-        loads: &ResolvedLoads,
-        frame: usize,
-        positions: &mut [Vector3<f64>],
-    ) -> Result<ForwardReport> {
         self.check_state(lame, frame, positions)?;
-        self.newton_solve(ws, lame, loads, frame, positions, None)
-            .map(|(report, _)| report)
+        let mut ws = self.take_workspace()?;
+        let result = self.newton_solve(&mut ws, lame, loads, frame, positions, None);
+        self.return_workspace(ws);
+        result.map(|(report, _)| report)
     }
 
     pub(crate) fn check_state(

@@ -241,9 +241,10 @@ struct TrainingFrame<'a> {
 pub struct Learner<'s> {
     simulator: &'s Simulator,
     frames: Vec<TrainingFrame<'s>>,
-    /// Workspace `l` solves the `l`-th of `L` consecutive runs of frames
+    /// Workspace `l` solves frames `l·p .. (l+1)·p`, p = `frames_per_lane`
     /// (module docs).
     lanes: Vec<Mutex<Workspace>>,
+    frames_per_lane: usize,
 }
 
 /// Number of Newton workspaces a [`Learner`] spreads its frames over (at
@@ -292,7 +293,9 @@ impl<'s> Learner<'s> {
                 warm: Mutex::new(simulator.object().rest_positions().to_vec()),
             });
         }
-        let lanes = (0..WORKSPACE_LANES.min(frames.len()))
+        // As many lanes as runs of `frames_per_lane`, so none stays idle.
+        let frames_per_lane = frames.len().div_ceil(WORKSPACE_LANES);
+        let lanes = (0..frames.len().div_ceil(frames_per_lane))
             .into_par_iter()
             .map(|_| simulator.new_workspace().map(Mutex::new))
             .collect::<Result<_>>()?;
@@ -300,6 +303,7 @@ impl<'s> Learner<'s> {
             simulator,
             frames,
             lanes,
+            frames_per_lane,
         })
     }
 
@@ -309,9 +313,8 @@ impl<'s> Learner<'s> {
         &self,
         f: impl Fn(&mut Workspace, &TrainingFrame<'s>) -> Result<T> + Sync,
     ) -> Vec<Result<T>> {
-        let per_lane = self.frames.len().div_ceil(self.lanes.len());
         let results: Vec<Vec<Result<T>>> = (self.lanes.par_iter())
-            .zip(self.frames.par_chunks(per_lane))
+            .zip(self.frames.par_chunks(self.frames_per_lane))
             .map(|(ws, frames)| {
                 let mut ws = ws.lock().expect("workspace lane");
                 frames.iter().map(|frame| f(&mut ws, frame)).collect()
@@ -335,10 +338,14 @@ impl<'s> Learner<'s> {
     /// # Errors
     /// As [`Simulator::solve`].
     pub fn loss(&self, lame: &LameField) -> Result<f64> {
+        // The warm starts are P₀ or earlier solutions: only `lame` needs
+        // checking.
+        self.simulator
+            .check_state(lame, 0, self.simulator.object().rest_positions())?;
         let losses = self.map_frames(|ws, f| {
             let mut y = f.warm.lock().expect("warm start").clone();
             self.simulator
-                .solve_in(ws, lame, &f.loads, f.observation.frame, &mut y)?;
+                .newton_solve(ws, lame, &f.loads, f.observation.frame, &mut y, None)?;
             let loss = self.frame_loss(f, &y);
             *f.warm.lock().expect("warm start") = y;
             Ok(loss)
