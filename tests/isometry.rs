@@ -189,6 +189,83 @@ fn cylinder_crush_closes_the_plates_within_tolerance() {
     );
 }
 
+/// Length of the polyline through `points`.
+fn polyline_length(points: &[[f64; 3]]) -> f64 {
+    points
+        .windows(2)
+        .map(|w| {
+            let d = [w[1][0] - w[0][0], w[1][1] - w[0][1], w[1][2] - w[0][2]];
+            (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt()
+        })
+        .sum()
+}
+
+#[test]
+fn skin_on_a_compressed_substrate_wrinkles_across_the_compression() {
+    // The whole scene (Fig. 3.6, uniaxial): the substrate shortens the
+    // 0.2 m skin along x by 20 %.
+    let dir = tempfile::tempdir().unwrap();
+    let scene = repo_root().join("scenes/skin_wrinkles.toml");
+    let report = run_report(
+        &scene,
+        dir.path(),
+        &["--record", "frames", "--every", "100000"],
+        &[],
+    );
+    assert_eq!(report["status"], "completed", "{report}");
+    let analysis = &report["result"]["analysis"];
+    assert!(
+        number(analysis, "max_step_violation") <= 1.5e-2,
+        "{analysis}"
+    );
+    // No triangle is stretched to twice its rest length (before the
+    // 1-ring neighbourhoods and the 5 cm coupling lattice, single samples
+    // spiked out and triangles stretched 8–24×).
+    assert!(number(analysis, "max_triangle_stretch") < 1.0, "{analysis}");
+    let rest = obj_vertices(&dir.path().join("frames/step_000000.obj"));
+    let x = obj_vertices(&dir.path().join("final.obj"));
+    let n = 25;
+    assert_eq!(x.len(), n * n);
+    // Straight wrinkles: the height depends on x only, so the column means
+    // (over y) carry almost all of the height variance; a crumpled sheet
+    // would leave them about 1/25 of it.
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    let variance = |v: &[f64]| {
+        let m = mean(v);
+        v.iter().map(|z| (z - m) * (z - m)).sum::<f64>() / v.len() as f64
+    };
+    let z: Vec<f64> = x.iter().map(|p| p[2]).collect();
+    let columns: Vec<f64> = (0..n)
+        .map(|i| mean(&(0..n).map(|j| z[j * n + i]).collect::<Vec<_>>()))
+        .collect();
+    let ratio = variance(&columns) / variance(&z);
+    assert!(ratio > 0.9, "column-mean variance ratio {ratio}");
+    assert!(
+        variance(&z).sqrt() > 4e-3,
+        "wrinkle height {}",
+        variance(&z).sqrt()
+    );
+    // Each row (a line along x) spans 80 % of its rest extent but keeps its
+    // rest length within 5 %: the compression went into wrinkles, not strain
+    // (a flat compressed row would measure 0.8; single edges may stretch
+    // more than the 1 % tolerance that holds for neighbourhood averages, and
+    // the row measured 1.030 on 13 Dec 2026).
+    for j in [6, 12, 18] {
+        let row = &x[j * n..(j + 1) * n];
+        let rest_row = &rest[j * n..(j + 1) * n];
+        let extent = (row[n - 1][0] - row[0][0]) / (rest_row[n - 1][0] - rest_row[0][0]);
+        assert!(
+            (extent - 0.8).abs() < 0.02,
+            "row {j}: extent ratio {extent}"
+        );
+        let length = polyline_length(row) / polyline_length(rest_row);
+        assert!(
+            (length - 1.0).abs() < 0.05,
+            "row {j}: length ratio {length}"
+        );
+    }
+}
+
 #[test]
 fn tshirt_hanger_turns_the_collar_as_prescribed() {
     // Five steps of the spin-up (ramp 0.5 s): the pinned collar samples have

@@ -272,6 +272,14 @@ impl Simulation {
         }
         crate::error::positive("dt", options.dt)?;
         crate::error::positive("tolerance", options.projection.tolerance)?;
+        let accept = options.projection.accept_stalled;
+        if !(accept.is_finite() && accept >= 1.0) {
+            return Err(IsometryError::InvalidParameter {
+                name: "accept_stalled",
+                value: accept,
+                reason: "must be finite and at least 1",
+            });
+        }
         if let Some(tau) = options.damping_time {
             crate::error::positive("damping time", tau)?;
         }

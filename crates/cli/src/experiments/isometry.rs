@@ -112,6 +112,7 @@ pub fn run(
             geometric_stiffness: p.geometric_stiffness,
             fallback: p.fallback,
             velocity_projection: p.velocity_projection,
+            accept_stalled: p.accept_stalled,
             ..ProjectionOptions::default()
         },
         damping_time: scene.relaxation.damping_time,
@@ -187,6 +188,7 @@ pub fn run(
     let steps = (scene.time.duration / scene.time.dt).round().max(1.0) as usize;
     let clock = std::time::Instant::now();
     let (mut iterations, mut max_iterations, mut fallbacks, mut done) = (0, 0, 0, 0);
+    let mut stalled = 0;
     let mut interrupted = false;
     let progress = Progress::new(steps as u64);
     let mut max_step_violation: f64 = 0.0;
@@ -229,6 +231,7 @@ pub fn run(
         iterations += pr.iterations;
         max_iterations = max_iterations.max(pr.iterations);
         fallbacks += usize::from(pr.fallback);
+        stalled += usize::from(!pr.converged);
         max_step_violation = max_step_violation.max(pr.violation);
         done = step + 1;
         if done % every == 0 {
@@ -358,6 +361,7 @@ pub fn run(
                 "projection_iterations_mean": iterations as f64 / done.max(1) as f64,
                 "projection_iterations_max": max_iterations,
                 "fallbacks": fallbacks,
+                "stalled_steps": stalled,
                 "wall_time_per_step_seconds": seconds / done.max(1) as f64,
             },
             "relaxation": {

@@ -386,10 +386,19 @@ pub struct Projection {
     /// after each step ([`mls_isometry::Projector::project_velocity`]).
     #[serde(default)]
     pub velocity_projection: bool,
+    /// A step whose projection stops above the tolerance is kept (and
+    /// counted in `result.solver.stalled_steps`) when its violation is at
+    /// most this multiple (≥ 1) of the tolerance; beyond it the run stops.
+    #[serde(default = "default_accept_stalled")]
+    pub accept_stalled: f64,
 }
 
 fn default_true() -> bool {
     true
+}
+
+fn default_accept_stalled() -> f64 {
+    mls_isometry::ProjectionOptions::default().accept_stalled
 }
 
 impl Default for Projection {
@@ -400,6 +409,7 @@ impl Default for Projection {
             geometric_stiffness: false,
             fallback: true,
             velocity_projection: false,
+            accept_stalled: default_accept_stalled(),
         }
     }
 }
@@ -476,6 +486,12 @@ impl IsometryScene {
         self.time.check()?;
         self.relaxation.check()?;
         check::in_open_closed("projection.tolerance", self.projection.tolerance, 0.0, 1.0)?;
+        check::in_half_open(
+            "projection.accept_stalled",
+            self.projection.accept_stalled,
+            1.0,
+            f64::INFINITY,
+        )?;
         if self.projection.max_iterations == 0 && !self.projection.fallback {
             anyhow::bail!(
                 "key `projection.max_iterations` = 0 (the fallback's true projection only) \

@@ -100,6 +100,16 @@ pub struct ProjectionOptions {
     /// is, so the projection removes velocities that depend on the sampling
     /// (docs/isometry.md, "Velocity projection").
     pub velocity_projection: bool,
+    /// A projection that stops above the tolerance, after Fast Projections
+    /// and (when on) the fallback, is accepted as not converged
+    /// ([`ProjectionStats::converged`] false) when its violation is at most
+    /// this multiple (≥ 1) of the tolerance, and is an error beyond it
+    /// (default 1.5). The next step starts from the accepted state and
+    /// corrects its residual; runs report how many steps ended above the
+    /// tolerance and the largest violation. Without the band a run ends
+    /// when the fallback stops at, say, 1.0002 × the tolerance, which is
+    /// a stall, not a divergence.
+    pub accept_stalled: f64,
 }
 
 impl Default for ProjectionOptions {
@@ -115,6 +125,7 @@ impl Default for ProjectionOptions {
             max_solver_iterations: 20,
             solver_tolerance: 1e-3,
             velocity_projection: false,
+            accept_stalled: 1.5,
         }
     }
 }
@@ -875,7 +886,7 @@ impl Projector {
             stats.fallback_iterations = it;
             violation = v;
             worst = w;
-            if violation.is_nan() || violation > options.tolerance {
+            if violation.is_nan() || violation > options.accept_stalled * options.tolerance {
                 return Err(diverged(stats.iterations + it, violation, worst));
             }
         }

@@ -93,6 +93,48 @@ fn diverging_projection_is_a_named_error() {
 }
 
 #[test]
+fn a_stalled_projection_is_kept_only_within_the_acceptance_band() {
+    // The crushed sheet of the test above ends its fallback at some
+    // violation v above the tolerance. With a band just above v / tolerance
+    // the same projection is kept and reported as not converged; with a band
+    // just below it, it is the named error.
+    let mesh = sheet(1.0, 4, 0.2, 1);
+    let (samples, c) = mls(&mesh, 1);
+    let crushed: Vec<Vector3<f64>> = samples.rest_positions().iter().map(|p| p * 0.1).collect();
+    let free = vec![true; crushed.len()];
+    let project = |accept_stalled: f64| {
+        let options = ProjectionOptions {
+            tolerance: 1e-3,
+            max_iterations: 2,
+            max_fallback_iterations: 1,
+            accept_stalled,
+            ..Default::default()
+        };
+        let mut x = crushed.clone();
+        Projector::new()
+            .project(&[&c], &mut x, samples.masses(), &free, 1e-3, &options, 3)
+            .map(|stats| (stats, x))
+    };
+    let violation = match project(1.0) {
+        Err(IsometryError::ProjectionDiverged { violation, .. }) => violation,
+        other => panic!("expected a stall above the tolerance, got {other:?}"),
+    };
+    assert!(violation > 1e-3 && violation.is_finite(), "{violation}");
+    let band = violation / 1e-3;
+    let (stats, x) = project(band * 1.01).expect("within the band");
+    assert!(!stats.converged && stats.fallback);
+    assert_eq!(stats.violation, violation);
+    assert!(
+        x.iter().zip(&crushed).any(|(a, b)| a != b),
+        "the state moved"
+    );
+    assert!(matches!(
+        project(band * 0.99),
+        Err(IsometryError::ProjectionDiverged { step: 3, .. })
+    ));
+}
+
+#[test]
 fn pins_out_of_range_are_rejected() {
     let mesh = sheet(1.0, 2, 0.0, 0);
     let (samples, c) = mls(&mesh, 1);
