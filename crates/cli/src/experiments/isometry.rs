@@ -189,6 +189,9 @@ pub fn run(
     let clock = std::time::Instant::now();
     let (mut iterations, mut max_iterations, mut fallbacks, mut done) = (0, 0, 0, 0);
     let mut stalled = 0;
+    // Factorisations and conjugate-gradient iterations of the
+    // constraint-space systems, positions and velocities together.
+    let (mut factorisations, mut solver_iterations) = (0, 0);
     let mut interrupted = false;
     let progress = Progress::new(steps as u64);
     let mut max_step_violation: f64 = 0.0;
@@ -232,6 +235,8 @@ pub fn run(
         max_iterations = max_iterations.max(pr.iterations);
         fallbacks += usize::from(pr.fallback);
         stalled += usize::from(!pr.converged);
+        factorisations += pr.factorisations + stats.velocity.factorisations;
+        solver_iterations += pr.solver_iterations + stats.velocity.solver_iterations;
         max_step_violation = max_step_violation.max(pr.violation);
         done = step + 1;
         if done % every == 0 {
@@ -362,6 +367,8 @@ pub fn run(
                 "projection_iterations_max": max_iterations,
                 "fallbacks": fallbacks,
                 "stalled_steps": stalled,
+                "factorisations": factorisations,
+                "solver_iterations": solver_iterations,
                 "wall_time_per_step_seconds": seconds / done.max(1) as f64,
             },
             "relaxation": {

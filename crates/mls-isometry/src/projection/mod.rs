@@ -152,7 +152,9 @@ pub struct ProjectionStats {
     /// Numeric factorisations of the constraint-space matrix in Fast
     /// Projections.
     pub factorisations: usize,
-    /// Preconditioned conjugate-gradient iterations in Fast Projections.
+    /// Preconditioned conjugate-gradient iterations in Fast Projections,
+    /// including those of attempts that failed and were followed by a
+    /// factorisation.
     pub solver_iterations: usize,
 }
 
@@ -932,8 +934,8 @@ impl Projector {
             // Near the isometric state `A` is nearly singular and its
             // near-null space moves with `J`: an old factor may start worse
             // than δλ = 0, and then the matrix is refactored.
+            stats.solver_iterations += outcome.iterations;
             if outcome.converged() {
-                stats.solver_iterations += outcome.iterations;
                 // Slow convergence: the factor is getting old.
                 self.stale = 2 * outcome.iterations > options.max_solver_iterations;
                 return Ok(());
