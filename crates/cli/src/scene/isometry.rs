@@ -582,6 +582,33 @@ duration = 1e-2
     }
 
     #[test]
+    fn accept_stalled_defaults_to_the_library_band_and_must_be_at_least_one() {
+        let projection = |extra: &str| {
+            parse(&format!(
+                "[projection]\ntolerance = 1e-2\nmax_iterations = 10\n{extra}\n"
+            ))
+        };
+        assert_eq!(
+            projection("").unwrap().projection.accept_stalled,
+            mls_isometry::ProjectionOptions::default().accept_stalled
+        );
+        assert_eq!(
+            projection("accept_stalled = 1.0")
+                .unwrap()
+                .projection
+                .accept_stalled,
+            1.0
+        );
+        for bad in ["0.5", "nan", "inf"] {
+            let err = format!(
+                "{:#}",
+                projection(&format!("accept_stalled = {bad}")).unwrap_err()
+            );
+            assert!(err.contains("projection.accept_stalled"), "{err}");
+        }
+    }
+
+    #[test]
     fn velocity_projection_key_parses_and_needs_a_boolean() {
         let projection = |extra: &str| {
             parse(&format!(

@@ -159,3 +159,30 @@ fn pins_out_of_range_are_rejected() {
         "{err}"
     );
 }
+
+#[test]
+fn an_acceptance_band_below_one_is_rejected() {
+    let mesh = sheet(1.0, 2, 0.0, 0);
+    let (samples, c) = mls(&mesh, 1);
+    let mut options = mls_isometry::StepOptions::default();
+    options.projection.accept_stalled = 0.5;
+    let err = mls_isometry::Simulation::new(
+        samples.rest_positions().to_vec(),
+        samples.masses().to_vec(),
+        Box::new(c),
+        None,
+        &[],
+        options,
+    )
+    .unwrap_err();
+    assert!(
+        matches!(
+            err,
+            IsometryError::InvalidParameter {
+                name: "accept_stalled",
+                ..
+            }
+        ),
+        "{err}"
+    );
+}
