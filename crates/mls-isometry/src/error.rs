@@ -88,8 +88,9 @@ pub enum IsometryError {
         reason: &'static str,
     },
     /// The projection onto the constraints failed: neither Fast Projections
-    /// nor the augmented-Lagrangian fallback reached the tolerance, or the
-    /// iterates became non-finite. `sample` is the constraint group with the
+    /// nor the augmented-Lagrangian fallback came within the acceptance band
+    /// (`ProjectionOptions::accept_stalled` × the tolerance), or the iterates
+    /// became non-finite. `sample` is the constraint group with the
     /// largest violation (a sample for MLS constraints, an edge for edge
     /// constraints).
     #[error(

@@ -719,7 +719,8 @@ impl Projector {
     ///
     /// # Errors
     /// [`IsometryError::ProjectionDiverged`] when the iterates become
-    /// non-finite, or the fallback is on and does not reach the tolerance;
+    /// non-finite, or the fallback is on and ends above
+    /// [`ProjectionOptions::accept_stalled`] × the tolerance;
     /// [`IsometryError::Length`] for mismatched inputs.
     #[allow(clippy::too_many_arguments)]
     pub fn project(
