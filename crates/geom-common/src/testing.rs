@@ -10,12 +10,27 @@
 //!
 //! Gradient checks compare the scalar $g^\top d$; Hessian checks compare the
 //! vector $H d$ with the central difference of gradients, in the 2-norm.
+//!
+//! [`with_threads`] runs a closure on a rayon pool of a given size, for the
+//! tests that results do not depend on the thread count.
 
 use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64;
 
 use crate::assembly::{Assembler, ElementEnergy, HessianPattern, PsdProjection};
 use nalgebra::DMatrix;
+
+/// `f` run inside a rayon thread pool of `threads` threads.
+///
+/// # Panics
+/// If the pool cannot be built.
+pub fn with_threads<T: Send>(threads: usize, f: impl FnOnce() -> T + Send) -> T {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .expect("thread pool")
+        .install(f)
+}
 
 /// The step sizes every check uses.
 pub const STEPS: [f64; 5] = [1e-2, 1e-3, 1e-4, 1e-5, 1e-6];

@@ -1,6 +1,7 @@
 //! Tests of the `neighborhood` module.
 
 use geom_common::neighborhood::Neighborhoods;
+use geom_common::testing::with_threads;
 use geom_common::{Error, MeshTopology};
 use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
@@ -63,14 +64,6 @@ fn brute_radius(points: &[Vector3<f64>], r: f64) -> Vec<Vec<usize>> {
 
 fn as_lists(nb: &Neighborhoods) -> Vec<Vec<usize>> {
     nb.iter().map(|(_, list)| list.to_vec()).collect()
-}
-
-fn with_threads<T: Send>(n: usize, f: impl FnOnce() -> T + Send) -> T {
-    rayon::ThreadPoolBuilder::new()
-        .num_threads(n)
-        .build()
-        .expect("thread pool")
-        .install(f)
 }
 
 #[test]

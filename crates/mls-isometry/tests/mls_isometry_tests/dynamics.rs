@@ -192,11 +192,7 @@ fn steps_do_not_depend_on_the_thread_count() {
     // positions after 80 steps of a 21 × 21 locking square at tolerance 1e-2
     // are bitwise equal with one and with three threads.
     let run = |threads: usize| {
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap();
-        pool.install(|| {
+        geom_common::testing::with_threads(threads, || {
             let mut sim =
                 mls_isometry::benchmark::locking_square(20, 2, 1e-2, Default::default()).unwrap();
             let (mut iterations, mut factorisations) = (0, 0);

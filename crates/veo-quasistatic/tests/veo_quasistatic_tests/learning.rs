@@ -466,11 +466,7 @@ fn learning_passes_with_factor_reuse_do_not_depend_on_the_thread_count() {
     assert!(reports[1].cg_iterations > 0, "{reports:?}");
 
     let pass = |threads: usize| {
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap();
-        pool.install(|| {
+        geom_common::testing::with_threads(threads, || {
             let learner = Learner::try_new(&sim, &observations(&forces, &observed)).unwrap();
             let mut out = Vec::new();
             for scale in [1.0, 1.1, 0.9] {
