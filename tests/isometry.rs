@@ -245,9 +245,10 @@ fn skin_on_a_compressed_substrate_wrinkles_across_the_compression() {
         "wrinkle height {}",
         variance(&z).sqrt()
     );
-    // Each row (a line along x) spans 80 % of its rest extent (± 0.02: its
-    // end samples lie up to a cell outside the outermost couplings, which
-    // alone follow the substrate exactly; measured 0.79–0.80) but keeps its
+    // Each row (a line along x) spans 80 % of its rest extent (± 0.02: the
+    // couplings hold the averages of 1-ring patches, not the end samples
+    // themselves, which may wrinkle a little off them; measured 0.79–0.80)
+    // but keeps its
     // rest length within 5 %: the compression went into wrinkles, not strain
     // (a flat compressed row would measure 0.8; single edges may stretch
     // more than the 1 % tolerance that holds for neighbourhood averages, and
