@@ -153,6 +153,7 @@ impl From<LbfgsReport> for NewtonReport {
             max_shift: 0.0,
             factorisations: 0,
             cg_iterations: 0,
+            coarse_updates: 0,
             converged: Convergence::Gradient,
             history: r.history,
         }

@@ -50,6 +50,7 @@
 
 pub mod alignment;
 pub mod assembly;
+pub mod coarsening;
 pub mod conjugate_gradient;
 pub mod error;
 pub mod generators;
@@ -71,6 +72,7 @@ pub mod tangent_plane;
 #[cfg(any(test, feature = "test-utils"))]
 pub mod testing;
 pub mod topology;
+pub mod two_level;
 
 pub use error::{Error, MeshProblem, Result};
 pub use mesh::{MeshValidation, TexCoords, TriMesh};

@@ -287,7 +287,7 @@ impl<'a> IntoIterator for &'a Neighborhoods {
 }
 
 #[track_caller]
-fn build_tree(points: &[Vector3<f64>]) -> ImmutableKdTree<f64, 3> {
+pub(crate) fn build_tree(points: &[Vector3<f64>]) -> ImmutableKdTree<f64, 3> {
     assert!(
         points.iter().all(|p| p.iter().all(|c| c.is_finite())),
         "neighbourhood queries need finite coordinates"

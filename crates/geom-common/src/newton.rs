@@ -46,6 +46,7 @@ use crate::assembly::{Assembler, ElementEnergy, HessianPattern, PsdProjection};
 use crate::conjugate_gradient::{CgStart, CgStop, ConjugateGradient, PreconditionedOperator};
 use crate::error::{Error, Result};
 use crate::linear_solver::{ShiftOptions, ShiftOutcome, ShiftWeights, SparseCholesky};
+use crate::two_level::TwoLevel;
 
 /// What Newton's method minimises: value, gradient and Hessian values on a
 /// fixed [`HessianPattern`].
@@ -230,6 +231,17 @@ pub enum NewtonSolve {
         /// iteration far from convergence may stop at.
         max_forcing: f64,
     },
+    /// Conjugate gradients on the Hessian preconditioned by the solver's
+    /// two-level cycle ([`Newton::set_two_level`], [`crate::two_level`]),
+    /// for systems too large to factor in every iteration (module docs).
+    TwoLevel {
+        /// Conjugate-gradient iterations before the solve gives up (and the
+        /// iteration factors the Hessian after all).
+        max_iterations: usize,
+        /// Largest forcing term $\eta_{\max}$, as for
+        /// [`NewtonSolve::ReuseFactor`].
+        max_forcing: f64,
+    },
 }
 
 impl NewtonSolve {
@@ -239,6 +251,22 @@ impl NewtonSolve {
         max_iterations: 10,
         max_forcing: 1e-2,
     };
+
+    /// [`NewtonSolve::TwoLevel`] with 200 iterations and
+    /// $\eta_{\max} = 10^{-2}$.
+    pub const TWO_LEVEL: Self = Self::TwoLevel {
+        max_iterations: 200,
+        max_forcing: 1e-2,
+    };
+
+    fn max_forcing(&self) -> Option<f64> {
+        match *self {
+            Self::Factor => None,
+            Self::ReuseFactor { max_forcing, .. } | Self::TwoLevel { max_forcing, .. } => {
+                Some(max_forcing)
+            }
+        }
+    }
 }
 
 /// Newton settings. Convergence is declared when
@@ -355,9 +383,11 @@ pub struct NewtonReport {
     pub max_shift: f64,
     /// Numeric Cholesky factorisations, shifted ones included.
     pub factorisations: usize,
-    /// Conjugate-gradient iterations ([`NewtonSolve::ReuseFactor`]), those
-    /// of solves that gave up included.
+    /// Conjugate-gradient iterations ([`NewtonSolve::ReuseFactor`],
+    /// [`NewtonSolve::TwoLevel`]), those of solves that gave up included.
     pub cg_iterations: usize,
+    /// Coarse operators formed and factored ([`NewtonSolve::TwoLevel`]).
+    pub coarse_updates: usize,
     /// Which criterion stopped the run.
     pub converged: Convergence,
     /// Every iterate, the final one included.
@@ -368,7 +398,14 @@ pub struct NewtonReport {
 /// factorisation and all work vectors.
 #[derive(Debug)]
 pub struct Newton {
-    cholesky: SparseCholesky,
+    /// Built on first use: a [`NewtonSolve::TwoLevel`] run may never factor.
+    cholesky: Option<SparseCholesky>,
+    two_level: Option<TwoLevel>,
+    /// Conjugate-gradient iterations per decade of residual reduction of the
+    /// first solve after the last coarse update.
+    two_level_rate: f64,
+    /// The coarse operator has aged: form it again in the next iteration.
+    two_level_stale: bool,
     values: Vec<f64>,
     grad: Vec<f64>,
     grad_free: Vec<f64>,
@@ -384,14 +421,18 @@ pub struct Newton {
 }
 
 impl Newton {
-    /// Prepares a minimiser for objectives on `pattern`.
+    /// Prepares a minimiser for objectives on `pattern`. The symbolic
+    /// factorisation is done when the first iteration needs it.
     ///
     /// # Errors
-    /// [`Error::Symbolic`] if the symbolic factorisation fails.
+    /// None today; the `Result` is kept for symbolic work done up front.
     pub fn new(pattern: &HessianPattern) -> Result<Self> {
         let (n, m) = (pattern.num_dofs(), pattern.num_free());
         Ok(Self {
-            cholesky: SparseCholesky::from_pattern(pattern)?,
+            cholesky: None,
+            two_level: None,
+            two_level_rate: f64::INFINITY,
+            two_level_stale: true,
             values: pattern.new_values(),
             grad: vec![0.0; n],
             grad_free: vec![0.0; m],
@@ -434,6 +475,13 @@ impl Newton {
         assert_eq!(pattern.nnz(), self.values.len(), "pattern mismatch");
         let mut threshold = options.gradient_threshold();
         let ls = &options.line_search;
+        if matches!(options.solve, NewtonSolve::TwoLevel { .. }) && self.two_level.is_none() {
+            return Err(Error::InvalidParameter {
+                name: "solve",
+                value: "TwoLevel".into(),
+                reason: "needs a preconditioner (Newton::set_two_level)",
+            });
+        }
 
         // The first iteration's value, gradient and Hessian in one pass if
         // the objective has one.
@@ -458,9 +506,13 @@ impl Newton {
             max_shift: 0.0,
             factorisations: 0,
             cg_iterations: 0,
+            coarse_updates: 0,
             converged: Convergence::Gradient,
             history: Vec::new(),
         };
+        // Each run forms its own coarse operator in its first iteration: the
+        // last one may be of another problem.
+        self.two_level_stale = true;
         let mut previous_gradient_norm = f64::NAN;
         let mut step_converged = false;
         for iteration in 0..=options.max_iterations {
@@ -503,15 +555,22 @@ impl Newton {
             check_hessian(&self.values)?;
             let forcing = forcing_term(options, gradient_norm, previous_gradient_norm, threshold);
             previous_gradient_norm = gradient_norm;
-            let reused = self.reuse_factor(
-                objective.pattern(),
-                options,
-                forcing,
-                iteration == 0,
-                &mut report,
-            );
             let (mut outcome, mut projected) = (ShiftOutcome::default(), false);
-            if !reused {
+            let solved = match self.two_level_solve(objective, x, options, forcing, &mut report)? {
+                Some(used_projection) => {
+                    projected = used_projection;
+                    report.projections_used += usize::from(projected);
+                    true
+                }
+                None => self.reuse_factor(
+                    objective.pattern(),
+                    options,
+                    forcing,
+                    iteration == 0,
+                    &mut report,
+                ),
+            };
+            if !solved {
                 (outcome, projected) = self.factor(objective, x, options)?;
                 self.stale = false;
                 report.factorisations += outcome.factorisations;
@@ -523,7 +582,10 @@ impl Newton {
                 for (d, g) in self.dx_free.iter_mut().zip(&self.grad_free) {
                     *d = -g;
                 }
-                self.cholesky.solve_in_place(&mut self.dx_free);
+                self.cholesky
+                    .as_mut()
+                    .expect("factored above")
+                    .solve_in_place(&mut self.dx_free);
             }
             if let Some(i) = self.dx_free.iter().position(|d| !d.is_finite()) {
                 return Err(Error::NonFinite {
@@ -614,9 +676,12 @@ impl Newton {
         // A solve that gives up should cost at most half a factorisation;
         // where that allows fewer than two iterations (small or narrow
         // systems, cheap to factor), factoring is the better deal.
+        let Some(cholesky) = self.cholesky.as_mut().filter(|c| c.is_factored()) else {
+            return false;
+        };
         let max_iterations =
-            max_iterations.min((0.5 * self.cholesky.iterations_per_factorisation()) as usize);
-        if max_iterations < 2 || self.stale || !self.cholesky.is_factored() {
+            max_iterations.min((0.5 * cholesky.iterations_per_factorisation()) as usize);
+        if max_iterations < 2 || self.stale {
             return false;
         }
         for (b, g) in self.rhs.iter_mut().zip(&self.grad_free) {
@@ -625,7 +690,7 @@ impl Newton {
         let mut operator = FactorPreconditioned {
             pattern,
             values: &self.values,
-            cholesky: &mut self.cholesky,
+            cholesky,
         };
         let start = if first && !self.first_direction.is_empty() {
             self.dx_free.copy_from_slice(&self.first_direction);
@@ -667,8 +732,10 @@ impl Newton {
         x: &[f64],
         options: &NewtonOptions,
     ) -> Result<(ShiftOutcome, bool)> {
+        self.cholesky(objective.pattern())?;
+        let cholesky = self.cholesky.as_mut().expect("built above");
         if let IndefiniteHessian::Project(projection) = options.indefinite {
-            match self.cholesky.factor(&self.values) {
+            match cholesky.factor(&self.values) {
                 Ok(()) => {
                     let exact = ShiftOutcome {
                         shift: 0.0,
@@ -681,7 +748,7 @@ impl Newton {
             }
             if objective.projected_hessian_into(x, projection, &mut self.values) {
                 check_hessian(&self.values)?;
-                let mut outcome = self.cholesky.factor_with_shift(
+                let mut outcome = cholesky.factor_with_shift(
                     &self.values,
                     ShiftWeights::AbsDiagonal,
                     &options.shift,
@@ -690,12 +757,132 @@ impl Newton {
                 return Ok((outcome, true));
             }
         }
-        let outcome = self.cholesky.factor_with_shift(
-            &self.values,
-            ShiftWeights::AbsDiagonal,
-            &options.shift,
-        )?;
+        let outcome =
+            cholesky.factor_with_shift(&self.values, ShiftWeights::AbsDiagonal, &options.shift)?;
         Ok((outcome, false))
+    }
+
+    /// The Cholesky solver of `pattern`, its symbolic analysis done on first
+    /// use.
+    fn cholesky(&mut self, pattern: &HessianPattern) -> Result<&mut SparseCholesky> {
+        if self.cholesky.is_none() {
+            self.cholesky = Some(SparseCholesky::from_pattern(pattern)?);
+        }
+        Ok(self.cholesky.as_mut().expect("built above"))
+    }
+
+    /// Gives [`NewtonSolve::TwoLevel`] its preconditioner, built on this
+    /// solver's pattern.
+    ///
+    /// # Panics
+    /// If `two_level` is of a system of another size.
+    #[track_caller]
+    pub fn set_two_level(&mut self, two_level: TwoLevel) {
+        assert_eq!(two_level.dim(), self.grad_free.len(), "pattern mismatch");
+        self.two_level = Some(two_level);
+        self.two_level_stale = true;
+    }
+
+    /// The two-level preconditioner, if one was set.
+    pub fn two_level(&self) -> Option<&TwoLevel> {
+        self.two_level.as_ref()
+    }
+
+    /// The two-level preconditioner, if one was set, for solves of the
+    /// caller's own (an adjoint system at the converged point). The next
+    /// [`minimize`](Self::minimize) forms its coarse operator again anyway.
+    pub fn two_level_mut(&mut self) -> Option<&mut TwoLevel> {
+        self.two_level.as_mut()
+    }
+
+    /// With [`NewtonSolve::TwoLevel`], solves $H\,\delta = -g$ (Hessian
+    /// values in `self.values`) by conjugate gradients preconditioned with the
+    /// two-level cycle, to relative residual `forcing`, into `self.dx_free`.
+    /// The coarse operator is formed again only when it has aged (module
+    /// docs). An exact Hessian that is not positive definite (a non-positive
+    /// diagonal entry, coarse operator or curvature) is replaced by the
+    /// projected one if `options.indefinite` allows. Returns whether the
+    /// projected Hessian was used, or `None` if no descent direction was found
+    /// this way (the iteration then factors).
+    fn two_level_solve<O: Objective + ?Sized>(
+        &mut self,
+        objective: &mut O,
+        x: &[f64],
+        options: &NewtonOptions,
+        forcing: f64,
+        report: &mut NewtonReport,
+    ) -> Result<Option<bool>> {
+        let NewtonSolve::TwoLevel {
+            max_iterations,
+            max_forcing,
+        } = options.solve
+        else {
+            return Ok(None);
+        };
+        let Some(two_level) = self.two_level.as_mut() else {
+            return Ok(None);
+        };
+        for (b, g) in self.rhs.iter_mut().zip(&self.grad_free) {
+            *b = -g;
+        }
+        let mut projected = false;
+        let mut full = self.two_level_stale || !two_level.is_ready();
+        // At most: the exact Hessian with the old and then a new coarse
+        // operator, then the projected one.
+        for _ in 0..3 {
+            let update = if full {
+                report.coarse_updates += 1;
+                two_level.update(&self.values)
+            } else {
+                two_level.update_fine(&self.values)
+            };
+            let indefinite = match update {
+                Ok(()) => {
+                    let outcome = self.cg.solve(
+                        two_level,
+                        &self.rhs,
+                        &mut self.dx_free,
+                        CgStart::Zero,
+                        forcing,
+                        max_iterations,
+                    );
+                    report.cg_iterations += outcome.iterations;
+                    let usable = outcome.converged()
+                        || (outcome.stop == CgStop::MaxIterations
+                            && outcome.relative_residual <= max_forcing);
+                    if usable && dot(&self.grad_free, &self.dx_free) < 0.0 {
+                        // Iterations per decade of reduction; a solve that
+                        // needs half again the rate of the first one after the
+                        // coarse update says the coarse operator has aged.
+                        let decades = -outcome.relative_residual.max(1e-16).log10();
+                        let rate = outcome.iterations as f64 / decades.max(0.5);
+                        if full {
+                            self.two_level_rate = rate;
+                        }
+                        self.two_level_stale = rate > 1.5 * self.two_level_rate;
+                        return Ok(Some(projected));
+                    }
+                    outcome.stop == CgStop::NonPositiveCurvature
+                }
+                Err(Error::NotPositiveDefinite { .. }) => true,
+                Err(e) => return Err(e),
+            };
+            if indefinite && !projected {
+                let IndefiniteHessian::Project(projection) = options.indefinite else {
+                    break;
+                };
+                if !objective.projected_hessian_into(x, projection, &mut self.values) {
+                    break;
+                }
+                check_hessian(&self.values)?;
+                projected = true;
+            } else if full {
+                break;
+            }
+            full = true;
+        }
+        self.two_level_stale = true;
+        Ok(None)
     }
 }
 
@@ -705,7 +892,7 @@ impl Newton {
 /// Eisenstat–Walker term, capped at $\eta_{\max}$ and raised to that half
 /// threshold if below it.
 fn forcing_term(options: &NewtonOptions, gradient: f64, previous: f64, threshold: f64) -> f64 {
-    let NewtonSolve::ReuseFactor { max_forcing, .. } = options.solve else {
+    let Some(max_forcing) = options.solve.max_forcing() else {
         return 0.0;
     };
     let floor = 0.5 * threshold / gradient;
