@@ -87,6 +87,25 @@
 //! descent steps (docs/veo.md, the 10 mm bunny). The adjoint solves use the
 //! exact Hessian, without the term.
 //!
+//! ## Large objects: the two-level solver
+//! The Cholesky factor of the Hessian grows much faster than the cloud: on
+//! the 23k-point bar of the benchmark (68k DOFs) it has 110M entries and a
+//! factorisation takes 5–6 s. Above [`TWO_LEVEL_MIN_DOFS`] free DOFs
+//! ([`ForwardSolver::Auto`]) Newton therefore solves each step by
+//! conjugate gradients preconditioned with a two-level cycle
+//! ([`geom_common::two_level`]): Chebyshev smoothing on the Hessian and an
+//! exact solve of its Galerkin projection onto the displacements of a coarse
+//! subset of the cloud, one point per cubic cell of [`COARSE_CELL_RATIO`]
+//! times the sampling spacing, interpolated to every point by
+//! linear moving least squares ([`geom_common::coarsening`]). The coarse space
+//! holds every affine displacement, so rigid motions and uniform strains, the
+//! modes smoothing cannot reach, are solved exactly there. Measured on that
+//! bar near an equilibrium: 38 iterations to a relative residual of 10⁻⁸
+//! (0.7 s), against 5–6 s for one factorisation. The adjoint solves of
+//! learning use the same preconditioner. A cloud whose coarse subset is too
+//! flat for the linear interpolation (a plate one or two coarse cells thick)
+//! keeps the direct solver under `Auto`.
+//!
 //! ## Convergence
 //! A solve stops when $\|\nabla E\|_2$ over the free DOFs falls below
 //! [`ForwardOptions::relative_tolerance`] × the norm of the external load
@@ -96,11 +115,13 @@
 use std::sync::Mutex;
 
 use geom_common::assembly::{Assembler, ElementEnergy, HessianPattern, PsdProjection};
+use geom_common::coarsening::{grid_subsample, linear_prolongation};
 use geom_common::linear_solver::SparseCholesky;
 use geom_common::newton::{
     Convergence, IndefiniteHessian, Newton, NewtonOptions, NewtonSolve, Objective,
 };
 use geom_common::sdf::{Obstacle, SignedDistance};
+use geom_common::two_level::{Prolongation, TwoLevel, TwoLevelOptions};
 use nalgebra::{DMatrixViewMut, Matrix3, Vector3};
 
 use crate::error::{Result, VeoError};
@@ -113,6 +134,38 @@ use crate::object::ElasticObject;
 /// against the physical stiffness, large against round-off (the factored
 /// matrix's condition grows as 1/δ).
 pub const RIGID_MODE_DAMPING: f64 = 1e-8;
+
+/// Free DOFs from which [`ForwardSolver::Auto`] uses the two-level solver
+/// (module docs): below it a factorisation costs less than the
+/// preconditioner's setup and iterations (the 5 mm bar, 9.7k DOFs:
+/// 0.09 s per factorisation).
+pub const TWO_LEVEL_MIN_DOFS: usize = 20_000;
+
+/// The coarse grid's cell over the sampling spacing: every 27th point or so
+/// is coarse. Ratio 2 gives a coarse system eight times
+/// larger for a third fewer iterations; ratio 4 half again as many
+/// iterations (23k-point bar, near an equilibrium).
+pub const COARSE_CELL_RATIO: f64 = 3.0;
+
+/// Coarse points each point interpolates from (a linear fit in 3D needs
+/// four; eight keep it well posed on irregular coarse sets).
+pub const COARSE_NEIGHBOURS: usize = 8;
+
+/// How forward solves solve for their Newton steps.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ForwardSolver {
+    /// Two-level conjugate gradients from [`TWO_LEVEL_MIN_DOFS`] free DOFs
+    /// on, where the cloud allows it; the direct solver below.
+    #[default]
+    Auto,
+    /// Sparse Cholesky factorisations (reused as preconditioners when
+    /// [`ForwardOptions::reuse_factor`] is set).
+    Direct,
+    /// Two-level conjugate gradients (module docs, "Large objects"); an
+    /// error if the cloud does not admit the coarse interpolation.
+    TwoLevel,
+}
 
 /// Which neighbourhood Hessian an energy assembles.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -184,6 +237,8 @@ pub struct ForwardOptions {
     /// ([`NewtonSolve::ReuseFactor`]); the unrolled derivative's solves
     /// always factor, since eq. 4.11 differentiates exact Newton steps.
     pub reuse_factor: bool,
+    /// Direct or two-level solves (module docs, "Large objects").
+    pub solver: ForwardSolver,
     /// Obstacles with their contact penalties (eq. 4.12–4.13).
     pub contacts: Vec<Contact>,
 }
@@ -193,7 +248,8 @@ impl Default for ForwardOptions {
     /// relative tolerance 10⁻⁷ (tighter
     /// runs into the rounding floor of ‖∇E‖, where Newton stops on its step
     /// test after futile line searches),
-    /// absolute 10⁻¹², 100 iterations, factor reuse, no obstacles.
+    /// absolute 10⁻¹², 100 iterations, factor reuse, the solver chosen by
+    /// size, no obstacles.
     fn default() -> Self {
         Self {
             gravity: Vector3::zeros(),
@@ -205,6 +261,7 @@ impl Default for ForwardOptions {
             absolute_tolerance: 1e-12,
             max_iterations: 100,
             reuse_factor: true,
+            solver: ForwardSolver::Auto,
             contacts: Vec::new(),
         }
     }
@@ -385,17 +442,20 @@ pub struct ForwardReport {
     pub stopped_on_step: bool,
     /// Numeric factorisations of the Hessian, shifted ones included.
     pub factorisations: usize,
-    /// Conjugate-gradient iterations with a reused factor
-    /// ([`ForwardOptions::reuse_factor`]).
+    /// Conjugate-gradient iterations, with a reused factor
+    /// ([`ForwardOptions::reuse_factor`]) or the two-level preconditioner.
     pub cg_iterations: usize,
+    /// Coarse operators formed and factored by the two-level solver.
+    pub coarse_updates: usize,
 }
 
 /// Buffers and factorisations of one solve at a time.
 #[derive(Debug)]
 pub(crate) struct Workspace {
     pub(crate) assembler: Assembler,
-    newton: Newton,
-    pub(crate) cholesky: SparseCholesky,
+    pub(crate) newton: Newton,
+    /// The adjoint solves' factorisation, analysed on first use.
+    cholesky: Option<SparseCholesky>,
     pub(crate) values: Vec<f64>,
     x: Vec<f64>,
 }
@@ -408,6 +468,8 @@ pub struct Simulator {
     object: ElasticObject,
     options: ForwardOptions,
     pattern: HessianPattern,
+    /// The coarse interpolation of the two-level solver, when it is used.
+    prolongation: Option<Prolongation>,
     pool: Mutex<Vec<Workspace>>,
 }
 
@@ -432,12 +494,25 @@ impl Simulator {
             hessian: HessianKind::Exact,
         };
         let pattern = HessianPattern::with_removed_dofs(&template, 3 * n, &object.fixed_dofs());
+        let prolongation = match options.solver {
+            ForwardSolver::Direct => None,
+            ForwardSolver::Auto if pattern.num_free() < TWO_LEVEL_MIN_DOFS => None,
+            ForwardSolver::Auto => coarse_prolongation(&object).ok(),
+            ForwardSolver::TwoLevel => Some(coarse_prolongation(&object)?),
+        };
         Ok(Self {
             object,
             options,
             pattern,
+            prolongation,
             pool: Mutex::new(Vec::new()),
         })
+    }
+
+    /// Whether Newton solves by two-level conjugate gradients (module docs,
+    /// "Large objects").
+    pub fn uses_two_level(&self) -> bool {
+        self.prolongation.is_some()
     }
 
     /// The object.
@@ -657,7 +732,9 @@ impl Simulator {
                 IndefiniteHessian::Project(PsdProjection::None),
             ),
         };
-        let solve = if self.options.reuse_factor && iterates.is_none() {
+        let solve = if self.prolongation.is_some() && iterates.is_none() {
+            NewtonSolve::TWO_LEVEL
+        } else if self.options.reuse_factor && iterates.is_none() {
             NewtonSolve::REUSE_FACTOR
         } else {
             NewtonSolve::Factor
@@ -693,6 +770,7 @@ impl Simulator {
             stopped_on_step: report.converged == Convergence::StepSize,
             factorisations: report.factorisations,
             cg_iterations: report.cg_iterations,
+            coarse_updates: report.coarse_updates,
         };
         Ok((forward, step_lengths))
     }
@@ -724,10 +802,19 @@ impl Simulator {
 
     /// A new workspace: no factorisation, no Newton direction carried.
     pub(crate) fn new_workspace(&self) -> Result<Workspace> {
+        let mut newton = Newton::new(&self.pattern)?;
+        if let Some(prolongation) = &self.prolongation {
+            newton.set_two_level(TwoLevel::new(
+                &self.pattern,
+                3,
+                prolongation,
+                TwoLevelOptions::default(),
+            )?);
+        }
         Ok(Workspace {
             assembler: Assembler::new(self.pattern.clone()),
-            newton: Newton::new(&self.pattern)?,
-            cholesky: SparseCholesky::from_pattern(&self.pattern)?,
+            newton,
+            cholesky: None,
             values: self.pattern.new_values(),
             x: vec![0.0; 3 * self.object.len()],
         })
@@ -736,6 +823,40 @@ impl Simulator {
     pub(crate) fn return_workspace(&self, ws: Workspace) {
         self.pool.lock().expect("workspace pool").push(ws);
     }
+}
+
+impl Workspace {
+    /// Factors the Hessian in `values` with the adjoint solves' Cholesky
+    /// solver (its symbolic analysis done on first use) and returns it.
+    pub(crate) fn factor_values(
+        &mut self,
+    ) -> std::result::Result<&mut SparseCholesky, geom_common::Error> {
+        if self.cholesky.is_none() {
+            self.cholesky = Some(SparseCholesky::from_pattern(self.assembler.pattern())?);
+        }
+        let cholesky = self.cholesky.as_mut().expect("built above");
+        cholesky.factor(&self.values)?;
+        Ok(cholesky)
+    }
+}
+
+/// The two-level solver's coarse points (one per cell of
+/// [`COARSE_CELL_RATIO`] × the spacing, the cube root of the median point
+/// volume) and their linear interpolation to every point. The volume gives
+/// the lattice spacing of a jittered lattice; the nearest-neighbour distance
+/// of jittered points is a fifth shorter and made the coarse set twice as
+/// large (2112 against 972 points on the 23k bar) for no fewer iterations.
+///
+/// # Errors
+/// [`VeoError::Geom`] if the coarse points are too few or too flat for the
+/// interpolation.
+fn coarse_prolongation(object: &ElasticObject) -> Result<Prolongation> {
+    let rest = object.rest_positions();
+    let mut volumes = object.volumes().to_vec();
+    volumes.sort_by(f64::total_cmp);
+    let spacing = volumes[volumes.len() / 2].cbrt();
+    let coarse = grid_subsample(rest, COARSE_CELL_RATIO * spacing)?;
+    Ok(linear_prolongation(rest, &coarse, COARSE_NEIGHBOURS)?)
 }
 
 /// An energy assembled with a borrowed [`Assembler`].

@@ -48,6 +48,7 @@ use std::ops::ControlFlow;
 use std::sync::Mutex;
 use std::time::Instant;
 
+use geom_common::conjugate_gradient::{CgStart, CgStop, ConjugateGradient};
 use nalgebra::{Matrix3, SVector, Vector3};
 use rayon::prelude::*;
 
@@ -533,8 +534,7 @@ impl<'s> Learner<'s> {
         let loss = self.frame_loss(f, &y);
         let mut rhs = self.loss_gradient_free(f, &y);
         let x = flatten(&y);
-        let projected = self.factor_hessian(ws, lame, &f.loads, frame, &x)?;
-        ws.cholesky.solve_in_place(&mut rhs);
+        let projected = self.adjoint_solve(ws, lame, &f.loads, frame, &x, &mut rhs)?;
         let a = self.scatter_positions(&rhs);
         let (d_mu, d_lambda) = mixed_contractions(self.simulator, &y, &a, None);
         Ok(FrameGradient {
@@ -579,10 +579,9 @@ impl<'s> Learner<'s> {
                 geom_common::assembly::PsdProjection::None,
                 &mut ws.values,
             );
-            ws.cholesky
-                .factor(&ws.values)
-                .map_err(|cause| VeoError::AdjointFailed { frame, cause })?;
-            ws.cholesky.solve_in_place(&mut a);
+            ws.factor_values()
+                .map_err(|cause| VeoError::AdjointFailed { frame, cause })?
+                .solve_in_place(&mut a);
             let a = self.scatter_positions(&a);
             let mut y_prev = vec![Vector3::zeros(); n];
             unflatten(x_prev, &mut y_prev);
@@ -606,18 +605,24 @@ impl<'s> Learner<'s> {
         })
     }
 
-    /// Factors the exact Hessian at `x` into `ws.cholesky`, or the
-    /// projected one if the exact one is not positive definite; returns
-    /// whether the projected one was used.
-    fn factor_hessian(
+    /// Overwrites `rhs` with $H^{-1}\,$`rhs` for the exact Hessian $H$ at
+    /// `x`, or the projected one if the exact one is not positive definite;
+    /// returns whether the projected one was used. With the two-level
+    /// solver (forward module docs, "Large objects") by its conjugate
+    /// gradients to [`ADJOINT_TOLERANCE`], falling back to a factorisation
+    /// if they do not converge in [`ADJOINT_MAX_ITERATIONS`]; otherwise by
+    /// the factorisation.
+    fn adjoint_solve(
         &self,
         ws: &mut Workspace,
         lame: &LameField,
         loads: &ResolvedLoads,
         frame: usize,
         x: &[f64],
+        rhs: &mut [f64],
     ) -> Result<bool> {
         let floor = self.simulator.options().projection_floor;
+        let b = rhs.to_vec();
         for (kind, projected) in [
             (HessianKind::Exact, false),
             (HessianKind::Projected { floor }, true),
@@ -629,8 +634,34 @@ impl<'s> Learner<'s> {
                 geom_common::assembly::PsdProjection::None,
                 &mut ws.values,
             );
-            match ws.cholesky.factor(&ws.values) {
-                Ok(()) => return Ok(projected),
+            if let Some(two_level) = ws.newton.two_level_mut() {
+                match two_level.update(&ws.values) {
+                    Ok(()) => {
+                        let outcome = ConjugateGradient::new().solve(
+                            two_level,
+                            &b,
+                            rhs,
+                            CgStart::Zero,
+                            ADJOINT_TOLERANCE,
+                            ADJOINT_MAX_ITERATIONS,
+                        );
+                        match outcome.stop {
+                            CgStop::Converged => return Ok(projected),
+                            // Not definite: the projected Hessian next.
+                            CgStop::NonPositiveCurvature if !projected => continue,
+                            _ => {}
+                        }
+                    }
+                    Err(geom_common::Error::NotPositiveDefinite { .. }) if !projected => continue,
+                    Err(_) => {}
+                }
+                rhs.copy_from_slice(&b);
+            }
+            match ws.factor_values() {
+                Ok(cholesky) => {
+                    cholesky.solve_in_place(rhs);
+                    return Ok(projected);
+                }
                 Err(cause) if projected => {
                     return Err(VeoError::AdjointFailed { frame, cause });
                 }
@@ -649,6 +680,14 @@ impl<'s> Learner<'s> {
         a
     }
 }
+
+/// Relative residual of the two-level adjoint solves: the loss gradient is
+/// then accurate to far better than the optimiser needs.
+pub const ADJOINT_TOLERANCE: f64 = 1e-10;
+
+/// Conjugate-gradient iterations an adjoint solve may take before it
+/// factors instead (near an equilibrium of the 23k-point bar: 38 to 10⁻⁸).
+pub const ADJOINT_MAX_ITERATIONS: usize = 500;
 
 /// Per point i, $a^\top\,\partial(\nabla_y E)/\partial\mu_i$ and
 /// $a^\top\,\partial(\nabla_y E)/\partial\lambda_i$ at positions `y`

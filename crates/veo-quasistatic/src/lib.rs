@@ -50,7 +50,8 @@ pub mod warp;
 
 pub use error::{Result, VeoError};
 pub use forward::{
-    Contact, ForwardOptions, ForwardReport, HessianKind, Loads, Projection, Simulator, VeoEnergy,
+    COARSE_CELL_RATIO, COARSE_NEIGHBOURS, Contact, ForwardOptions, ForwardReport, ForwardSolver,
+    HessianKind, Loads, Projection, Simulator, TWO_LEVEL_MIN_DOFS, VeoEnergy,
 };
 pub use learning::{
     EpochState, GradientMethod, Grouping, Learner, LearningOptions, LearningReport, LossGradient,

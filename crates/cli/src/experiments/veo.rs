@@ -143,6 +143,7 @@ pub fn forward_options(scene: &VeoScene) -> ForwardOptions {
         projection_floor: f.projection_floor,
         projection: f.psd_projection,
         reuse_factor: f.reuse_factor,
+        solver: f.solver,
         density: scene.material.density,
         ..ForwardOptions::default()
     }

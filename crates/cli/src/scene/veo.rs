@@ -234,6 +234,10 @@ pub struct ForwardSpec {
     /// preconditioner and factors only when that fails.
     #[serde(default = "default_reuse_factor")]
     pub reuse_factor: bool,
+    /// "auto" (two-level conjugate gradients for large clouds), "direct" or
+    /// "two_level".
+    #[serde(default)]
+    pub solver: veo_quasistatic::ForwardSolver,
 }
 
 fn default_reuse_factor() -> bool {
@@ -262,6 +266,7 @@ impl Default for ForwardSpec {
             projection_floor: default_projection_floor(),
             psd_projection: veo_quasistatic::Projection::default(),
             reuse_factor: default_reuse_factor(),
+            solver: veo_quasistatic::ForwardSolver::default(),
         }
     }
 }
@@ -614,6 +619,16 @@ fn finite3(key: &str, v: [f64; 3]) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn forward_solver_defaults_to_auto_and_parses() {
+        let default: ForwardSpec = toml::from_str("").unwrap();
+        assert_eq!(default.solver, veo_quasistatic::ForwardSolver::Auto);
+        let two: ForwardSpec = toml::from_str("solver = \"two_level\"").unwrap();
+        assert_eq!(two.solver, veo_quasistatic::ForwardSolver::TwoLevel);
+        let err = toml::from_str::<ForwardSpec>("solver = \"multigrid\"").unwrap_err();
+        assert!(err.to_string().contains("two_level"), "{err}");
+    }
 
     #[test]
     fn forward_reuse_factor_defaults_on_and_parses() {

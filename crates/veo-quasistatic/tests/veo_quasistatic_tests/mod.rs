@@ -5,6 +5,7 @@ mod errors;
 mod forward;
 mod learning;
 mod neo_hookean;
+mod two_level;
 
 use nalgebra::{Matrix3, Rotation3, Vector3};
 use rand::{Rng, SeedableRng};
