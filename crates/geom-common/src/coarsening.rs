@@ -16,14 +16,12 @@
 //! and uniform strain of the cloud.
 
 use std::collections::HashMap;
-use std::num::NonZeroUsize;
 
-use kiddo::SquaredEuclidean;
 use nalgebra::{Matrix4, Vector3, Vector4};
 use rayon::prelude::*;
 
 use crate::error::{Error, Result};
-use crate::neighborhood::build_tree;
+use crate::neighborhood::{build_tree, k_nearest_to};
 use crate::two_level::Prolongation;
 
 /// Condition number of the moment matrix $M$ above which a point's coarse
@@ -105,23 +103,11 @@ pub fn linear_prolongation(
         .par_iter()
         .enumerate()
         .map(|(p, x)| {
-            let query = (*x).into();
             // k nearest, doubled while they are too flat for the fit (a
             // face of the cloud whose coarse points lie in one plane).
             let mut count = k;
             loop {
-                let n = NonZeroUsize::new(count).expect("k ≥ 4");
-                let mut nearest: Vec<(f64, usize)> = tree
-                    .query(&query)
-                    .nearest_n::<SquaredEuclidean<f64>>(n)
-                    .execute()
-                    .into_iter()
-                    .map(|n| {
-                        let q = n.item as usize;
-                        ((coarse_points[q] - x).norm_squared(), q)
-                    })
-                    .collect();
-                nearest.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+                let nearest = k_nearest_to(&tree, &coarse_points, x, count);
                 match interpolation_row(p, x, &coarse_points, &nearest) {
                     Err(Error::SingularMoment { .. })
                         if count < MAX_GROWTH * k && count < coarse.len() =>

@@ -297,6 +297,39 @@ pub(crate) fn build_tree(points: &[Vector3<f64>]) -> ImmutableKdTree<f64, 3> {
         .expect("point indices must fit in u32 (kiddo's item type)")
 }
 
+/// The `k ≥ 1` points of the tree nearest to `query`, as `(squared
+/// distance, index)` sorted lexicographically: ties at the `k`-th distance
+/// go to the smaller indices, whatever the tree returns among them.
+pub(crate) fn k_nearest_to(
+    tree: &ImmutableKdTree<f64, 3>,
+    points: &[Vector3<f64>],
+    query: &Vector3<f64>,
+    k: usize,
+) -> Vec<(f64, usize)> {
+    let q: [f64; 3] = (*query).into();
+    let count = NonZeroUsize::new(k).expect("k ≥ 1");
+    let radius2 = tree
+        .query(&q)
+        .nearest_n::<SquaredEuclidean<f64>>(count)
+        .execute()
+        .iter()
+        .map(|r| r.distance)
+        .fold(0.0, f64::max);
+    let search = radius2 * (1.0 + RADIUS_SLACK) + f64::MIN_POSITIVE;
+    let mut found: Vec<(f64, usize)> = tree
+        .query(&q)
+        .within::<SquaredEuclidean<f64>>(search)
+        .unsorted()
+        .execute()
+        .into_iter()
+        .map(|r| r.item as usize)
+        .map(|j| ((points[j] - query).norm_squared(), j))
+        .collect();
+    found.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    found.truncate(k);
+    found
+}
+
 /// Points other than `i` within squared distance about `radius2` of point
 /// `i` (a slightly larger ball, see [`RADIUS_SLACK`]), as
 /// `(squared distance, index)` sorted lexicographically. Point `i` itself

@@ -32,12 +32,26 @@
 //! previous run's first direction, scaled to its best multiple
 //! ([`CgStart::Guess`]); later solves start from δ = 0.
 //!
+//! With [`NewtonSolve::TwoLevel`] an iteration solves by conjugate gradients
+//! preconditioned with a two-level cycle ([`crate::two_level`], given by
+//! [`Newton::set_two_level`]) and never factors unless the cycle cannot be
+//! formed or the solve fails. The first iteration of a run forms the coarse
+//! operator; later ones keep it and take only the new matrix into the
+//! smoother, until a solve needs more than 1.5 times the iterations per
+//! decade of residual reduction of the first solve after the last coarse
+//! update. An exact Hessian found not positive definite (a non-positive
+//! diagonal entry, a coarse operator that does not factor, or negative
+//! curvature in the iteration) is replaced by the projected one as with
+//! [`IndefiniteHessian::Project`].
+//!
 //! The solves are inexact Newton steps. The first iteration of a solve aims
 //! at a residual of half the gradient threshold, so that a step that can
 //! converge in one iteration (a small time step) does; later ones aim at
 //! the forcing term of Eisenstat and Walker (1996, choice 2),
 //! $\eta_k = 0.9\,(\|g_k\|/\|g_{k-1}\|)^2$ relative to $\|g_k\|$, capped
-//! at $\eta_{\max}$ and again not below half the threshold. A solve that
+//! at $\eta_{\max}$ and again not below half the threshold. A two-level run's
+//! first iteration aims at $\eta_{\max}$ instead (or the threshold if that
+//! is looser): it is no time step that one iteration may finish. A solve that
 //! misses its aim within the budget is still used if its residual is below
 //! $\eta_{\max}\|g_k\|$, unless it started from a guess (then the factor
 //! is refactored at once).
@@ -900,6 +914,10 @@ fn forcing_term(options: &NewtonOptions, gradient: f64, previous: f64, threshold
         (0.9 * (gradient / previous).powi(2))
             .min(max_forcing)
             .max(floor)
+    } else if matches!(options.solve, NewtonSolve::TwoLevel { .. }) {
+        // Not a time step that one exact iteration may finish: the first
+        // iteration is as far from the solution as any.
+        max_forcing.max(floor)
     } else {
         floor.min(max_forcing)
     }

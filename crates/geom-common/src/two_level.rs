@@ -165,6 +165,8 @@ pub struct TwoLevel {
     a_rows: Rows,
     slots: Vec<u32>,
     a_values: Vec<f64>,
+    /// The storage of the products with $A$.
+    products: Products,
     inv_diagonal: Vec<f64>,
     diagonal_slots: Vec<usize>,
     /// $P$ by fine rows and $P^\top$ by coarse rows (reduced fine DOFs,
@@ -261,6 +263,7 @@ impl TwoLevel {
         Ok(Self {
             options,
             a_values: vec![0.0; a_rows.columns.len()],
+            products: Products::new(pattern, dofs_per_point, &a_rows, &slots),
             a_rows,
             slots,
             inv_diagonal: vec![0.0; n],
@@ -384,6 +387,7 @@ impl TwoLevel {
             .par_iter_mut()
             .zip(slots.par_iter())
             .for_each(|(a, &s)| *a = values[s as usize]);
+        self.products.take_values(values);
         for (i, (inv, &slot)) in self
             .inv_diagonal
             .iter_mut()
@@ -407,7 +411,7 @@ impl TwoLevel {
     pub fn mul(&self, x: &[f64], y: &mut [f64]) {
         assert_eq!(x.len(), self.dim());
         assert_eq!(y.len(), self.dim());
-        mul_rows(&self.a_rows, &self.a_values, x, y);
+        self.products.mul(x, y);
     }
 
     /// $A_c \leftarrow P^\top A P$, column by column in parallel.
@@ -479,7 +483,7 @@ impl TwoLevel {
         let mut lambda = 0.0;
         for _ in 0..iterations {
             // Rayleigh quotient of D⁻¹A in the D-inner product: vᵀAv / vᵀDv.
-            mul_rows(&self.a_rows, &self.a_values, &self.eigenvector, ax);
+            self.products.mul(&self.eigenvector, ax);
             let vav = dot(&self.eigenvector, ax);
             let vdv: f64 = self
                 .eigenvector
@@ -520,7 +524,7 @@ impl TwoLevel {
         z.iter_mut().zip(d.iter()).for_each(|(z, d)| *z += d);
         for _ in 1..self.options.chebyshev_degree {
             // res ← res − A d, without a second buffer: y = A d row by row.
-            mul_sub_rows(&self.a_rows, &self.a_values, d, res);
+            self.products.mul_sub_f32(d, res);
             let rho_next = 1.0 / (2.0 * sigma - rho);
             let (c1, c2) = (rho_next * rho, 2.0 * rho_next / delta);
             for (((d, z), res), inv) in d
@@ -555,13 +559,13 @@ impl PreconditionedOperator for TwoLevel {
         self.smooth(r, &mut z, &mut d, &mut res);
         // Coarse correction of the residual r − A z.
         res.copy_from_slice(r);
-        mul_sub_rows(&self.a_rows, &self.a_values, &z, &mut res);
+        self.products.mul_sub_f32(&z, &mut res);
         restrict(&self.pt_rows, &self.pt_values, &res, &mut self.coarse_work);
         self.coarse.solve_in_place(&mut self.coarse_work);
         interpolate_add(&self.p_rows, &self.p_values, &self.coarse_work, &mut z);
         // Post-smoothing of r − A z.
         scratch.copy_from_slice(r);
-        mul_sub_rows(&self.a_rows, &self.a_values, &z, &mut scratch);
+        self.products.mul_sub_f32(&z, &mut scratch);
         self.smooth(&scratch, &mut z, &mut d, &mut res);
         r.copy_from_slice(&z);
         self.work = [z, d, res, scratch];
@@ -698,29 +702,187 @@ fn coarse_column_structure(
 /// Rows per parallel task of the products.
 const CHUNK: usize = 512;
 
-fn mul_rows(rows: &Rows, values: &[f64], x: &[f64], y: &mut [f64]) {
+/// $A$ stored for its products: by 3×3 blocks when the pattern consists of
+/// them (three DOFs per point, each point free or removed as a whole: the
+/// solids and shells here), else by scalar rows. A block row reads one
+/// column index per nine values and three contiguous entries of $x$, which
+/// makes the product about twice as fast as by scalar rows (the gathers of
+/// $x$, not the values, bound it). The cycle's products read a single
+/// precision copy: the preconditioner only needs to be a fixed symmetric
+/// operator close to $A^{-1}$.
+#[derive(Debug)]
+enum Products {
+    Scalar {
+        rows: Rows,
+        slots: Vec<u32>,
+        values: Vec<f64>,
+        values_f32: Vec<f32>,
+    },
+    Blocks {
+        /// Block rows; `columns` are block columns.
+        rows: Rows,
+        /// Nine lower-triangle slots per block, row-major.
+        slots: Vec<u32>,
+        values: Vec<f64>,
+        values_f32: Vec<f32>,
+    },
+}
+
+impl Products {
+    fn new(pattern: &HessianPattern, dofs_per_point: usize, rows: &Rows, slots: &[u32]) -> Self {
+        let blocks = (dofs_per_point == 3)
+            .then(|| block_rows(pattern, rows, slots))
+            .flatten();
+        match blocks {
+            Some((rows, slots)) => Self::Blocks {
+                values: vec![0.0; slots.len()],
+                values_f32: vec![0.0; slots.len()],
+                rows,
+                slots,
+            },
+            None => Self::Scalar {
+                rows: rows.clone(),
+                slots: slots.to_vec(),
+                values: vec![0.0; slots.len()],
+                values_f32: vec![0.0; slots.len()],
+            },
+        }
+    }
+
+    fn take_values(&mut self, lower: &[f64]) {
+        let (Self::Scalar {
+            slots,
+            values,
+            values_f32,
+            ..
+        }
+        | Self::Blocks {
+            slots,
+            values,
+            values_f32,
+            ..
+        }) = self;
+        values
+            .par_iter_mut()
+            .zip(values_f32.par_iter_mut())
+            .zip(slots.par_iter())
+            .for_each(|((v, v32), &s)| {
+                *v = lower[s as usize];
+                *v32 = *v as f32;
+            });
+    }
+
+    /// $y = A x$.
+    fn mul(&self, x: &[f64], y: &mut [f64]) {
+        match self {
+            Self::Scalar { rows, values, .. } => scalar_product::<_, false>(rows, values, x, y),
+            Self::Blocks { rows, values, .. } => block_product::<_, false>(rows, values, x, y),
+        }
+    }
+
+    /// $y \mathrel{-}= \tilde A x$ with the single precision copy.
+    fn mul_sub_f32(&self, x: &[f64], y: &mut [f64]) {
+        match self {
+            Self::Scalar {
+                rows, values_f32, ..
+            } => scalar_product::<_, true>(rows, values_f32, x, y),
+            Self::Blocks {
+                rows, values_f32, ..
+            } => block_product::<_, true>(rows, values_f32, x, y),
+        }
+    }
+}
+
+/// The 3×3 block rows of the full matrix `rows` (with lower-triangle
+/// `slots`), if the free DOFs are whole points and every scalar row of a
+/// point has the same whole blocks; `None` otherwise.
+fn block_rows(pattern: &HessianPattern, rows: &Rows, slots: &[u32]) -> Option<(Rows, Vec<u32>)> {
+    let free = pattern.free_dofs();
+    let whole_points = free.len().is_multiple_of(3)
+        && free
+            .chunks_exact(3)
+            .all(|t| t[0].is_multiple_of(3) && t[1] == t[0] + 1 && t[2] == t[0] + 2);
+    if !whole_points {
+        return None;
+    }
+    let mut block = Rows {
+        offsets: vec![0],
+        columns: Vec::new(),
+    };
+    let mut block_slots = Vec::new();
+    for point in 0..free.len() / 3 {
+        let scalar: [std::ops::Range<usize>; 3] =
+            std::array::from_fn(|a| rows.range(3 * point + a));
+        let len = scalar[0].len();
+        if !len.is_multiple_of(3) || scalar.iter().any(|r| r.len() != len) {
+            return None;
+        }
+        for e in (0..len).step_by(3) {
+            let q = rows.columns[scalar[0].start + e] / 3;
+            for range in &scalar {
+                for b in 0..3 {
+                    if rows.columns[range.start + e + b] != 3 * q + b as u32 {
+                        return None;
+                    }
+                }
+            }
+            block.columns.push(q);
+            for range in &scalar {
+                block_slots.extend_from_slice(&slots[range.start + e..range.start + e + 3]);
+            }
+        }
+        block.offsets.push(block.columns.len());
+    }
+    Some((block, block_slots))
+}
+
+/// $y = A x$, or $y \mathrel{-}= A x$ if `SUB`, by scalar rows.
+fn scalar_product<V: Copy + Into<f64> + Sync, const SUB: bool>(
+    rows: &Rows,
+    values: &[V],
+    x: &[f64],
+    y: &mut [f64],
+) {
     y.par_chunks_mut(CHUNK).enumerate().for_each(|(c, y)| {
         for (r, yi) in y.iter_mut().enumerate() {
-            *yi = row_dot(rows, values, c * CHUNK + r, x);
+            let dot = row_dot(rows, values, c * CHUNK + r, x);
+            *yi = if SUB { *yi - dot } else { dot };
         }
     });
 }
 
-/// $y \mathrel{-}= A x$.
-fn mul_sub_rows(rows: &Rows, values: &[f64], x: &[f64], y: &mut [f64]) {
-    y.par_chunks_mut(CHUNK).enumerate().for_each(|(c, y)| {
-        for (r, yi) in y.iter_mut().enumerate() {
-            *yi -= row_dot(rows, values, c * CHUNK + r, x);
+/// $y = A x$, or $y \mathrel{-}= A x$ if `SUB`, by 3×3 block rows.
+fn block_product<V: Copy + Into<f64> + Sync, const SUB: bool>(
+    rows: &Rows,
+    values: &[V],
+    x: &[f64],
+    y: &mut [f64],
+) {
+    y.par_chunks_mut(3 * CHUNK).enumerate().for_each(|(c, y)| {
+        for (r, yb) in y.chunks_exact_mut(3).enumerate() {
+            let mut acc = [0.0f64; 3];
+            for k in rows.range(c * CHUNK + r) {
+                let j = 3 * rows.columns[k] as usize;
+                let (x0, x1, x2) = (x[j], x[j + 1], x[j + 2]);
+                let v = &values[9 * k..9 * k + 9];
+                for (a, acc) in acc.iter_mut().enumerate() {
+                    *acc +=
+                        v[3 * a].into() * x0 + v[3 * a + 1].into() * x1 + v[3 * a + 2].into() * x2;
+                }
+            }
+            for (y, acc) in yb.iter_mut().zip(acc) {
+                *y = if SUB { *y - acc } else { acc };
+            }
         }
     });
 }
 
-fn row_dot(rows: &Rows, values: &[f64], i: usize, x: &[f64]) -> f64 {
+fn row_dot<V: Copy + Into<f64>>(rows: &Rows, values: &[V], i: usize, x: &[f64]) -> f64 {
     let range = rows.range(i);
     rows.columns[range.clone()]
         .iter()
         .zip(&values[range])
-        .map(|(&j, v)| v * x[j as usize])
+        .map(|(&j, &v)| v.into() * x[j as usize])
         .sum()
 }
 

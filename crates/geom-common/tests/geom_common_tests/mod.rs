@@ -10,3 +10,4 @@ mod neighborhood;
 mod newton;
 mod sampling;
 mod sdf;
+mod two_level;
