@@ -101,7 +101,7 @@
 //! holds every affine displacement, so rigid motions and uniform strains, the
 //! modes smoothing cannot reach, are solved exactly there. Measured on that
 //! bar near an equilibrium: 38 iterations to a relative residual of 10⁻⁸
-//! (0.7 s), against 5–6 s for one factorisation. The adjoint solves of
+//! (0.5–0.7 s), against 5–6 s for one factorisation. The adjoint solves of
 //! learning use the same preconditioner. A cloud whose coarse subset is too
 //! flat for the linear interpolation (a plate one or two coarse cells thick)
 //! keeps the direct solver under `Auto`.
@@ -136,9 +136,9 @@ use crate::object::ElasticObject;
 pub const RIGID_MODE_DAMPING: f64 = 1e-8;
 
 /// Free DOFs from which [`ForwardSolver::Auto`] uses the two-level solver
-/// (module docs): below it a factorisation costs less than the
-/// preconditioner's setup and iterations (the 5 mm bar, 9.7k DOFs:
-/// 0.09 s per factorisation).
+/// (module docs). Below it the direct solver is about as fast and its steps
+/// are exact: on the 5 mm bar (9.7k DOFs, 0.09 s per factorisation) frames
+/// took 0.24–0.53 s direct and 0.23–0.36 s two-level.
 pub const TWO_LEVEL_MIN_DOFS: usize = 20_000;
 
 /// The coarse grid's cell over the sampling spacing: every 27th point or so
