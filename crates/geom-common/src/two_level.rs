@@ -387,7 +387,7 @@ impl TwoLevel {
             .par_iter_mut()
             .zip(slots.par_iter())
             .for_each(|(a, &s)| *a = values[s as usize]);
-        self.products.take_values(values);
+        self.products.take_values(values, &self.a_values);
         for (i, (inv, &slot)) in self
             .inv_diagonal
             .iter_mut()
@@ -411,7 +411,7 @@ impl TwoLevel {
     pub fn mul(&self, x: &[f64], y: &mut [f64]) {
         assert_eq!(x.len(), self.dim());
         assert_eq!(y.len(), self.dim());
-        self.products.mul(x, y);
+        self.products.mul(&self.a_rows, &self.a_values, x, y);
     }
 
     /// $A_c \leftarrow P^\top A P$, column by column in parallel.
@@ -483,7 +483,8 @@ impl TwoLevel {
         let mut lambda = 0.0;
         for _ in 0..iterations {
             // Rayleigh quotient of D⁻¹A in the D-inner product: vᵀAv / vᵀDv.
-            self.products.mul(&self.eigenvector, ax);
+            self.products
+                .mul(&self.a_rows, &self.a_values, &self.eigenvector, ax);
             let vav = dot(&self.eigenvector, ax);
             let vdv: f64 = self
                 .eigenvector
@@ -524,7 +525,7 @@ impl TwoLevel {
         z.iter_mut().zip(d.iter()).for_each(|(z, d)| *z += d);
         for _ in 1..self.options.chebyshev_degree {
             // res ← res − A d, without a second buffer: y = A d row by row.
-            self.products.mul_sub_f32(d, res);
+            self.products.mul_sub_f32(&self.a_rows, d, res);
             let rho_next = 1.0 / (2.0 * sigma - rho);
             let (c1, c2) = (rho_next * rho, 2.0 * rho_next / delta);
             for (((d, z), res), inv) in d
@@ -559,13 +560,13 @@ impl PreconditionedOperator for TwoLevel {
         self.smooth(r, &mut z, &mut d, &mut res);
         // Coarse correction of the residual r − A z.
         res.copy_from_slice(r);
-        self.products.mul_sub_f32(&z, &mut res);
+        self.products.mul_sub_f32(&self.a_rows, &z, &mut res);
         restrict(&self.pt_rows, &self.pt_values, &res, &mut self.coarse_work);
         self.coarse.solve_in_place(&mut self.coarse_work);
         interpolate_add(&self.p_rows, &self.p_values, &self.coarse_work, &mut z);
         // Post-smoothing of r − A z.
         scratch.copy_from_slice(r);
-        self.products.mul_sub_f32(&z, &mut scratch);
+        self.products.mul_sub_f32(&self.a_rows, &z, &mut scratch);
         self.smooth(&scratch, &mut z, &mut d, &mut res);
         r.copy_from_slice(&z);
         self.work = [z, d, res, scratch];
@@ -704,18 +705,15 @@ const CHUNK: usize = 512;
 
 /// $A$ stored for its products: by 3×3 blocks when the pattern consists of
 /// them (three DOFs per point, each point free or removed as a whole: the
-/// solids and shells here), else by scalar rows. A block row reads one
-/// column index per nine values and three contiguous entries of $x$, which
-/// makes the product about twice as fast as by scalar rows (the gathers of
-/// $x$, not the values, bound it). The cycle's products read a single
-/// precision copy: the preconditioner only needs to be a fixed symmetric
-/// operator close to $A^{-1}$.
+/// solids and shells here), else by the scalar rows the Galerkin product
+/// uses. A block row reads one column index per nine values and three
+/// contiguous entries of $x$, which makes the product about 1.6 times as fast
+/// as by scalar rows (the gathers of $x$, not the values, bound it). The
+/// cycle's products read a single precision copy: the preconditioner only
+/// needs to be a fixed symmetric operator close to $A^{-1}$.
 #[derive(Debug)]
 enum Products {
     Scalar {
-        rows: Rows,
-        slots: Vec<u32>,
-        values: Vec<f64>,
         values_f32: Vec<f32>,
     },
     Blocks {
@@ -741,51 +739,47 @@ impl Products {
                 slots,
             },
             None => Self::Scalar {
-                rows: rows.clone(),
-                slots: slots.to_vec(),
-                values: vec![0.0; slots.len()],
                 values_f32: vec![0.0; slots.len()],
             },
         }
     }
 
-    fn take_values(&mut self, lower: &[f64]) {
-        let (Self::Scalar {
-            slots,
-            values,
-            values_f32,
-            ..
+    /// Takes the pattern's lower-triangle values `lower`; `scalar` are
+    /// the same values already in scalar-row order.
+    fn take_values(&mut self, lower: &[f64], scalar: &[f64]) {
+        match self {
+            Self::Scalar { values_f32 } => values_f32
+                .par_iter_mut()
+                .zip(scalar.par_iter())
+                .for_each(|(v32, &v)| *v32 = v as f32),
+            Self::Blocks {
+                slots,
+                values,
+                values_f32,
+                ..
+            } => values
+                .par_iter_mut()
+                .zip(values_f32.par_iter_mut())
+                .zip(slots.par_iter())
+                .for_each(|((v, v32), &s)| {
+                    *v = lower[s as usize];
+                    *v32 = *v as f32;
+                }),
         }
-        | Self::Blocks {
-            slots,
-            values,
-            values_f32,
-            ..
-        }) = self;
-        values
-            .par_iter_mut()
-            .zip(values_f32.par_iter_mut())
-            .zip(slots.par_iter())
-            .for_each(|((v, v32), &s)| {
-                *v = lower[s as usize];
-                *v32 = *v as f32;
-            });
     }
 
-    /// $y = A x$.
-    fn mul(&self, x: &[f64], y: &mut [f64]) {
+    /// $y = A x$; `scalar_rows` and `scalar_values` are $A$ by scalar rows.
+    fn mul(&self, scalar_rows: &Rows, scalar_values: &[f64], x: &[f64], y: &mut [f64]) {
         match self {
-            Self::Scalar { rows, values, .. } => scalar_product::<_, false>(rows, values, x, y),
+            Self::Scalar { .. } => scalar_product::<_, false>(scalar_rows, scalar_values, x, y),
             Self::Blocks { rows, values, .. } => block_product::<_, false>(rows, values, x, y),
         }
     }
 
     /// $y \mathrel{-}= \tilde A x$ with the single precision copy.
-    fn mul_sub_f32(&self, x: &[f64], y: &mut [f64]) {
+    fn mul_sub_f32(&self, scalar_rows: &Rows, x: &[f64], y: &mut [f64]) {
         match self {
-            Self::Scalar {
-                rows, values_f32, ..
-            } => scalar_product::<_, true>(rows, values_f32, x, y),
+            Self::Scalar { values_f32 } => scalar_product::<_, true>(scalar_rows, values_f32, x, y),
             Self::Blocks {
                 rows, values_f32, ..
             } => block_product::<_, true>(rows, values_f32, x, y),
