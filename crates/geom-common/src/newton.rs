@@ -37,9 +37,8 @@
 //! [`Newton::set_two_level`]) and never factors unless the cycle cannot be
 //! formed or the solve fails. The first iteration of a run forms the coarse
 //! operator; later ones keep it and take only the new matrix into the
-//! smoother, until a solve needs more than 1.5 times the iterations per
-//! decade of residual reduction of the first solve after the last coarse
-//! update. An exact Hessian found not positive definite (a non-positive
+//! smoother, until a solve needs more iterations per decade of residual
+//! reduction than the first solve after the last coarse update. An exact Hessian found not positive definite (a non-positive
 //! diagonal entry, a coarse operator that does not factor, or negative
 //! curvature in the iteration) is replaced by the projected one as with
 //! [`IndefiniteHessian::Project`].
@@ -866,14 +865,17 @@ impl Newton {
                             && outcome.relative_residual <= max_forcing);
                     if usable && dot(&self.grad_free, &self.dx_free) < 0.0 {
                         // Iterations per decade of reduction; a solve that
-                        // needs half again the rate of the first one after the
-                        // coarse update says the coarse operator has aged.
+                        // needs more than the first one after the coarse
+                        // update says the coarse operator has aged (forming it
+                        // again at once beat waiting for half again as many:
+                        // 21.1–21.5 s against 24.6–24.9 s for six frames of
+                        // the 23k-point bar).
                         let decades = -outcome.relative_residual.max(1e-16).log10();
                         let rate = outcome.iterations as f64 / decades.max(0.5);
                         if full {
                             self.two_level_rate = rate;
                         }
-                        self.two_level_stale = rate > 1.5 * self.two_level_rate;
+                        self.two_level_stale = rate > self.two_level_rate;
                         return Ok(Some(projected));
                     }
                     outcome.stop == CgStop::NonPositiveCurvature
