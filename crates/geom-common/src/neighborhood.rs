@@ -315,17 +315,7 @@ pub(crate) fn k_nearest_to(
         .iter()
         .map(|r| r.distance)
         .fold(0.0, f64::max);
-    let search = radius2 * (1.0 + RADIUS_SLACK) + f64::MIN_POSITIVE;
-    let mut found: Vec<(f64, usize)> = tree
-        .query(&q)
-        .within::<SquaredEuclidean<f64>>(search)
-        .unsorted()
-        .execute()
-        .into_iter()
-        .map(|r| r.item as usize)
-        .map(|j| ((points[j] - query).norm_squared(), j))
-        .collect();
-    found.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    let mut found = ball_around(tree, points, query, radius2);
     found.truncate(k);
     found
 }
@@ -340,17 +330,30 @@ fn ball(
     i: usize,
     radius2: f64,
 ) -> Vec<(f64, usize)> {
-    let query: [f64; 3] = points[i].into();
+    let mut found = ball_around(tree, points, &points[i], radius2);
+    found.retain(|&(_, j)| j != i);
+    found
+}
+
+/// Points within squared distance about `radius2` of `query` (a slightly
+/// larger ball, see [`RADIUS_SLACK`]), as `(squared distance, index)`
+/// sorted lexicographically, with our own distances.
+fn ball_around(
+    tree: &ImmutableKdTree<f64, 3>,
+    points: &[Vector3<f64>],
+    query: &Vector3<f64>,
+    radius2: f64,
+) -> Vec<(f64, usize)> {
+    let q: [f64; 3] = (*query).into();
     let search = radius2 * (1.0 + RADIUS_SLACK) + f64::MIN_POSITIVE;
     let mut found: Vec<(f64, usize)> = tree
-        .query(&query)
+        .query(&q)
         .within::<SquaredEuclidean<f64>>(search)
         .unsorted()
         .execute()
         .into_iter()
         .map(|r| r.item as usize)
-        .filter(|&j| j != i)
-        .map(|j| ((points[j] - points[i]).norm_squared(), j))
+        .map(|j| ((points[j] - query).norm_squared(), j))
         .collect();
     found.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
     found
