@@ -5,10 +5,10 @@ use geom_common::testing::random_direction;
 use nalgebra::Vector3;
 use veo_quasistatic::{
     ForwardOptions, GradientMethod, Grouping, LameField, Learner, LearningOptions, Loads,
-    Observation, Simulator, WORKSPACE_LANES,
+    Simulator, WORKSPACE_LANES,
 };
 
-use super::{clamped_block, end_forces, tight};
+use super::{clamped_block, end_forces, observations, tight};
 
 /// Loads of three frames: bending down, bending and pulling, bending sideways.
 fn frame_forces(sim: &Simulator) -> Vec<Vec<Vector3<f64>>> {
@@ -50,25 +50,6 @@ fn observe(
             )
             .unwrap();
             y
-        })
-        .collect()
-}
-
-fn observations<'a>(
-    forces: &'a [Vec<Vector3<f64>>],
-    observed: &'a [Vec<Vector3<f64>>],
-) -> Vec<Observation<'a>> {
-    forces
-        .iter()
-        .zip(observed)
-        .enumerate()
-        .map(|(frame, (f, y))| Observation {
-            frame,
-            observed: y,
-            loads: Loads {
-                forces: f,
-                targets: &[],
-            },
         })
         .collect()
 }

@@ -11,7 +11,8 @@ use nalgebra::{Matrix3, Rotation3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64;
 use veo_quasistatic::{
-    ElasticObject, ForwardOptions, LameField, LameParameters, ObjectOptions, Simulator,
+    ElasticObject, ForwardOptions, LameField, LameParameters, Loads, ObjectOptions, Observation,
+    Simulator,
 };
 
 /// An `nx × ny × nz` lattice of spacing 1 with each coordinate jittered
@@ -100,6 +101,27 @@ pub fn end_forces(sim: &Simulator, pull: f64, bend: f64) -> Vec<Vector3<f64>> {
             } else {
                 Vector3::zeros()
             }
+        })
+        .collect()
+}
+
+/// One observation per frame: frame `t` has forces `forces[t]`, no targets,
+/// and observed positions `observed[t]`.
+pub fn observations<'a>(
+    forces: &'a [Vec<Vector3<f64>>],
+    observed: &'a [Vec<Vector3<f64>>],
+) -> Vec<Observation<'a>> {
+    forces
+        .iter()
+        .zip(observed)
+        .enumerate()
+        .map(|(frame, (f, y))| Observation {
+            frame,
+            observed: y,
+            loads: Loads {
+                forces: f,
+                targets: &[],
+            },
         })
         .collect()
 }

@@ -5,10 +5,10 @@ use geom_common::testing::with_threads;
 use nalgebra::Vector3;
 use veo_quasistatic::{
     ElasticObject, ForwardOptions, ForwardReport, ForwardSolver, GradientMethod, Learner, Loads,
-    ObjectOptions, Observation, Simulator, VeoError,
+    ObjectOptions, Simulator, VeoError,
 };
 
-use super::{block, clamped_block, end_forces, tight, unit_lame};
+use super::{block, clamped_block, end_forces, observations, tight, unit_lame};
 
 /// A 12 × 6 × 6 clamped block: its coarse grid (cells of three spacings)
 /// has 4 × 2 × 2 cells, enough for the linear interpolation.
@@ -102,19 +102,7 @@ fn adjoint_gradients_with_the_two_level_solver_match_the_direct_ones() {
             y
         })
         .collect();
-    let observations: Vec<Observation<'_>> = forces
-        .iter()
-        .zip(&observed)
-        .enumerate()
-        .map(|(frame, (f, y))| Observation {
-            frame,
-            observed: y,
-            loads: Loads {
-                forces: f,
-                targets: &[],
-            },
-        })
-        .collect();
+    let observations = observations(&forces, &observed);
     let lame = direct.object().lame().clone();
     let gradient = |sim: &Simulator| {
         Learner::try_new(sim, &observations)
