@@ -199,10 +199,19 @@ struct Block {
 const NEIGHBOURS: usize = 10;
 
 fn block(n: usize, seed: u64) -> Block {
+    block_with_removed(n, seed, clamped_dofs)
+}
+
+/// [`block`] with the DOFs `removed(points)` removed instead of the clamped
+/// face's.
+fn block_with_removed(
+    n: usize,
+    seed: u64,
+    removed: impl Fn(&[Vector3<f64>]) -> Vec<usize>,
+) -> Block {
     let points = jittered_block(n, 0.2, seed);
     let springs = AxialSprings::new(&points, NEIGHBOURS, 1.0);
-    let pattern =
-        HessianPattern::with_removed_dofs(&springs, 3 * points.len(), &clamped_dofs(&points));
+    let pattern = HessianPattern::with_removed_dofs(&springs, 3 * points.len(), &removed(&points));
     let mut values = pattern.new_values();
     Assembler::new(pattern.clone()).hessian_into(
         &springs,
@@ -1155,38 +1164,28 @@ fn a_point_with_only_some_dofs_removed_falls_back_to_scalar_rows_and_still_preco
     // The clamped face plus the z DOF of one interior point: the free DOFs
     // are no longer whole points, so the products use scalar rows instead of
     // 3×3 blocks.
-    let points = jittered_block(8, 0.2, 9);
-    let springs = AxialSprings::new(&points, NEIGHBOURS, 1.0);
-    let mut removed = clamped_dofs(&points);
-    let interior = points
-        .iter()
-        .position(|p| (p - Vector3::new(4.0, 4.0, 4.0)).norm() < 0.5)
-        .unwrap();
-    removed.push(3 * interior + 2);
-    let pattern = HessianPattern::with_removed_dofs(&springs, 3 * points.len(), &removed);
-    assert_eq!(pattern.num_free() % 3, 2);
-    let mut values = pattern.new_values();
-    Assembler::new(pattern.clone()).hessian_into(
-        &springs,
-        &flat(&points),
-        PsdProjection::None,
-        &mut values,
-    );
-    let coarse = grid_subsample(&points, 2.0).unwrap();
-    let prolongation = linear_prolongation(&points, &coarse, 8).unwrap();
-    let mut two_level =
-        TwoLevel::new(&pattern, 3, &prolongation, TwoLevelOptions::default()).unwrap();
-    two_level.update(&values).unwrap();
+    let block = block_with_removed(8, 9, |points| {
+        let mut removed = clamped_dofs(points);
+        let interior = points
+            .iter()
+            .position(|p| (p - Vector3::new(4.0, 4.0, 4.0)).norm() < 0.5)
+            .unwrap();
+        removed.push(3 * interior + 2);
+        removed
+    });
+    assert_eq!(block.pattern.num_free() % 3, 2);
+    let (pattern, values) = (&block.pattern, &block.values);
+    let mut two_level = block.two_level();
     let x = random_vector(pattern.num_free(), 10);
     let (mut y, mut expected) = (vec![0.0; x.len()], vec![0.0; x.len()]);
     two_level.mul(&x, &mut y);
-    pattern.sym_mul_into(&values, &x, &mut expected);
+    pattern.sym_mul_into(values, &x, &mut expected);
     let difference: Vec<f64> = y.iter().zip(&expected).map(|(a, b)| a - b).collect();
     // As for whole points: the same entries summed in another order.
     assert!(norm(&difference) <= 1e-13 * norm(&expected));
     let outcome = cg(&mut two_level, &x, 1e-8);
-    // Like the whole-point block of this size (11 iterations at 12³; a
-    // Jacobi solve takes well over 100 here).
+    // The whole-point 12³ block takes 11 iterations; 25 leaves a factor
+    // two for the scalar storage of this 8³ one.
     assert_eq!(outcome.stop, CgStop::Converged, "{outcome:?}");
     assert!(outcome.iterations <= 25, "{outcome:?}");
 }
