@@ -554,8 +554,7 @@ impl PreconditionedOperator for TwoLevel {
     #[track_caller]
     fn precondition(&mut self, r: &mut [f64]) {
         assert!(self.updated, "precondition needs a successful update");
-        let [z, d, res, scratch] = std::mem::take(&mut self.work);
-        let (mut z, mut d, mut res, mut scratch) = (z, d, res, scratch);
+        let [mut z, mut d, mut res, mut scratch] = std::mem::take(&mut self.work);
         z.fill(0.0);
         self.smooth(r, &mut z, &mut d, &mut res);
         // Coarse correction of the residual r − A z.
