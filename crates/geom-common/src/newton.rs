@@ -266,10 +266,14 @@ impl NewtonSolve {
     };
 
     /// [`NewtonSolve::TwoLevel`] with 200 iterations and
-    /// $\eta_{\max} = 10^{-2}$.
+    /// $\eta_{\max} = 10^{-1}$. The loose cap pays where the nonlinearity,
+    /// not the linear solve, sets the Newton iteration count: for ten load
+    /// cases of the 23k-point bar, each from the last one's equilibrium,
+    /// 10⁻³, 10⁻² and 10⁻¹ took 13, 13 and 14 iterations on the sixth case,
+    /// and the ten took 23.8 s at 10⁻² against 19.2 s at 10⁻¹.
     pub const TWO_LEVEL: Self = Self::TwoLevel {
         max_iterations: 200,
-        max_forcing: 1e-2,
+        max_forcing: 1e-1,
     };
 
     fn max_forcing(&self) -> Option<f64> {

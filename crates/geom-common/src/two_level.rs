@@ -151,6 +151,10 @@ struct Rows {
 }
 
 impl Rows {
+    fn len(&self) -> usize {
+        self.offsets.len() - 1
+    }
+
     fn range(&self, i: usize) -> std::ops::Range<usize> {
         self.offsets[i]..self.offsets[i + 1]
     }
@@ -160,21 +164,18 @@ impl Rows {
 #[derive(Debug)]
 pub struct TwoLevel {
     options: TwoLevelOptions,
-    /// The full symmetric $A$ by rows; `slots[k]` is entry `k`'s position
-    /// in the pattern's lower-triangle values.
-    a_rows: Rows,
-    slots: Vec<u32>,
-    a_values: Vec<f64>,
-    /// The storage of the products with $A$.
-    products: Products,
+    /// $A$ by block rows, with its block size.
+    matrix: BlockMatrix,
     inv_diagonal: Vec<f64>,
     diagonal_slots: Vec<usize>,
-    /// $P$ by fine rows and $P^\top$ by coarse rows (reduced fine DOFs,
-    /// compacted coarse DOFs).
+    /// $P$ by fine block rows and $P^\top$ by coarse block rows, one weight
+    /// per pair of blocks for each of their `matrix.block` components.
     p_rows: Rows,
     p_values: Vec<f64>,
     pt_rows: Rows,
     pt_values: Vec<f64>,
+    /// The block rows $R \ge Q$ of each coarse block column $Q$ of $A_c$.
+    coarse_blocks: Rows,
     /// Lower triangle of $A_c$ (CSC) and its factorisation.
     coarse_structure: SymbolicSparseColMat<usize>,
     coarse_values: Vec<f64>,
@@ -191,7 +192,8 @@ impl TwoLevel {
     /// for `pattern`, whose DOFs are `dofs_per_point` per point of
     /// `prolongation`'s fine points (global DOF `dofs_per_point · p + c` is
     /// component `c` of point `p`). Removed DOFs have no rows in $P$; coarse
-    /// DOFs that interpolate to no free DOF are dropped.
+    /// DOFs that interpolate to no free DOF are dropped, the others are
+    /// numbered in the order of their global index `dofs_per_point · q + c`.
     ///
     /// # Errors
     /// - [`Error::InvalidParameter`] if the DOF counts do not match or an
@@ -216,62 +218,94 @@ impl TwoLevel {
                 reason: "the pattern must have dofs_per_point DOFs per fine point",
             });
         }
-        let (a_rows, slots) = full_rows(pattern);
+        let matrix = BlockMatrix::new(pattern, dofs_per_point);
+        let block = matrix.block;
 
-        // P over reduced fine DOFs; coarse DOFs numbered as first reached.
-        let mut coarse_index = vec![u32::MAX; dofs_per_point * prolongation.num_coarse()];
-        let mut num_coarse_dofs = 0u32;
+        // A fine block is a free point (block 3) or a free DOF (block 1); a
+        // coarse block likewise a coarse point or one of its DOFs.
+        let free = pattern.free_dofs();
+        let key = |i: usize, q: usize| {
+            if block == 1 {
+                dofs_per_point * q + free[i] % dofs_per_point
+            } else {
+                q
+            }
+        };
+        let point = |i: usize| free[block * i] / dofs_per_point;
+        let num_fine = n / block;
+        let mut coarse_index = vec![u32::MAX; prolongation.num_coarse() * dofs_per_point / block];
+        for i in 0..num_fine {
+            for (q, _) in prolongation.row(point(i)) {
+                coarse_index[key(i, q)] = 0;
+            }
+        }
+        let mut num_coarse = 0u32;
+        for c in coarse_index.iter_mut().filter(|c| **c == 0) {
+            *c = num_coarse;
+            num_coarse += 1;
+        }
         let mut p_rows = Rows {
             offsets: vec![0],
             columns: Vec::new(),
         };
         let mut p_values = Vec::new();
-        for &dof in pattern.free_dofs() {
-            let (point, component) = (dof / dofs_per_point, dof % dofs_per_point);
-            for (q, w) in prolongation.row(point) {
-                let c = &mut coarse_index[dofs_per_point * q + component];
-                if *c == u32::MAX {
-                    *c = num_coarse_dofs;
-                    num_coarse_dofs += 1;
-                }
-                p_rows.columns.push(*c);
+        for i in 0..num_fine {
+            for (q, w) in prolongation.row(point(i)) {
+                p_rows.columns.push(coarse_index[key(i, q)]);
                 p_values.push(w);
             }
             p_rows.offsets.push(p_rows.columns.len());
         }
-        let (pt_rows, pt_values) = transpose(&p_rows, &p_values, num_coarse_dofs as usize);
+        let num_coarse = num_coarse as usize;
+        let (pt_rows, pt_values) = transpose(&p_rows, &p_values, num_coarse);
 
-        let columns: Vec<Vec<u32>> = (0..num_coarse_dofs as usize)
+        let columns: Vec<Vec<u32>> = (0..num_coarse)
             .into_par_iter()
             .map_init(
-                || (vec![false; n], vec![false; num_coarse_dofs as usize]),
-                |(fine_seen, coarse_seen), b| {
-                    coarse_column_structure(b, &a_rows, &p_rows, &pt_rows, fine_seen, coarse_seen)
+                || (vec![false; num_fine], vec![false; num_coarse]),
+                |(fine_seen, coarse_seen), q| {
+                    coarse_block_column(q, &matrix.rows, &p_rows, &pt_rows, fine_seen, coarse_seen)
                 },
             )
             .collect();
-        let mut col_ptr = Vec::with_capacity(columns.len() + 1);
+        let mut coarse_blocks = Rows {
+            offsets: vec![0],
+            columns: Vec::new(),
+        };
+        for column in &columns {
+            coarse_blocks.columns.extend_from_slice(column);
+            coarse_blocks.offsets.push(coarse_blocks.columns.len());
+        }
+        // Column B·Q + c holds the rows B·R + r ≥ B·Q + c of its blocks.
+        let m = block * num_coarse;
+        let mut col_ptr = Vec::with_capacity(m + 1);
         col_ptr.push(0);
         let mut row_idx = Vec::new();
-        for column in &columns {
-            row_idx.extend(column.iter().map(|&a| a as usize));
-            col_ptr.push(row_idx.len());
+        for (q, column) in columns.iter().enumerate() {
+            for c in 0..block {
+                let b = block * q + c;
+                for &r_block in column {
+                    row_idx.extend(
+                        (0..block)
+                            .map(|r| block * r_block as usize + r)
+                            .filter(|&a| a >= b),
+                    );
+                }
+                col_ptr.push(row_idx.len());
+            }
         }
-        let m = columns.len();
         let coarse_structure = SymbolicSparseColMat::new_checked(m, m, col_ptr, None, row_idx);
         let coarse = SparseCholesky::new(coarse_structure.as_ref())?;
         Ok(Self {
             options,
-            a_values: vec![0.0; a_rows.columns.len()],
-            products: Products::new(pattern, dofs_per_point, &a_rows, &slots),
-            a_rows,
-            slots,
+            matrix,
             inv_diagonal: vec![0.0; n],
             diagonal_slots: pattern.diagonal_slots().to_vec(),
             p_rows,
             p_values,
             pt_rows,
             pt_values,
+            coarse_blocks,
             coarse_values: vec![0.0; coarse_structure.row_idx().len()],
             coarse_structure,
             coarse,
@@ -335,7 +369,10 @@ impl TwoLevel {
     pub fn update(&mut self, values: &[f64]) -> Result<()> {
         self.updated = false;
         self.take_values(values)?;
-        self.galerkin();
+        match self.matrix.block {
+            1 => self.galerkin::<1>(),
+            _ => self.galerkin::<3>(),
+        }
         self.coarse.factor(&self.coarse_values)?;
         self.estimate_lambda_max();
         self.updated = true;
@@ -370,10 +407,13 @@ impl TwoLevel {
         Ok(())
     }
 
-    /// Copies `values` into the row storage and inverts the diagonal.
+    /// Copies `values` into the block storage and inverts the diagonal.
     fn take_values(&mut self, values: &[f64]) -> Result<()> {
         assert!(
-            self.slots.iter().all(|&s| (s as usize) < values.len()),
+            self.matrix
+                .slots
+                .iter()
+                .all(|&s| (s as usize) < values.len()),
             "values do not match the pattern"
         );
         if let Some(index) = values.iter().position(|v| !v.is_finite()) {
@@ -382,12 +422,7 @@ impl TwoLevel {
                 index,
             });
         }
-        let slots = &self.slots;
-        self.a_values
-            .par_iter_mut()
-            .zip(slots.par_iter())
-            .for_each(|(a, &s)| *a = values[s as usize]);
-        self.products.take_values(values, &self.a_values);
+        self.matrix.take_values(values);
         for (i, (inv, &slot)) in self
             .inv_diagonal
             .iter_mut()
@@ -411,56 +446,87 @@ impl TwoLevel {
     pub fn mul(&self, x: &[f64], y: &mut [f64]) {
         assert_eq!(x.len(), self.dim());
         assert_eq!(y.len(), self.dim());
-        self.products.mul(&self.a_rows, &self.a_values, x, y);
+        self.matrix.mul(x, y);
     }
 
-    /// $A_c \leftarrow P^\top A P$, column by column in parallel.
-    fn galerkin(&mut self) {
-        let n = self.dim();
-        let m = self.coarse_dim();
+    /// $A_c \leftarrow P^\top A P$ for blocks of size `B`, by coarse block
+    /// columns in parallel: $Y = A P$ for the block column's $B$ columns,
+    /// one $B\times B$ block per touched fine block row, then $P^\top Y$.
+    fn galerkin<const B: usize>(&mut self) {
+        let (num_fine, num_coarse) = (self.matrix.rows.len(), self.coarse_blocks.len());
         let col_ptr = self.coarse_structure.col_ptr();
-        let row_idx = self.coarse_structure.row_idx();
-        let mut columns = Vec::with_capacity(m);
+        let mut columns = Vec::with_capacity(num_coarse);
         let mut rest = self.coarse_values.as_mut_slice();
-        for b in 0..m {
-            let (column, tail) = rest.split_at_mut(col_ptr[b + 1] - col_ptr[b]);
-            columns.push((b, column));
+        for q in 0..num_coarse {
+            let (column, tail) = rest.split_at_mut(col_ptr[B * (q + 1)] - col_ptr[B * q]);
+            columns.push((q, column));
             rest = tail;
         }
-        let (a_rows, a_values) = (&self.a_rows, &self.a_values);
+        let BlockMatrix { rows, values, .. } = &self.matrix;
         let (p_rows, p_values) = (&self.p_rows, &self.p_values);
         let (pt_rows, pt_values) = (&self.pt_rows, &self.pt_values);
+        let coarse_blocks = &self.coarse_blocks;
         columns.into_par_iter().for_each_init(
-            || (vec![0.0; n], vec![false; n], Vec::new(), vec![0.0; m]),
-            |(y, seen, touched, acc), (b, column)| {
-                // y = A P e_b over the touched fine rows.
-                for k in pt_rows.range(b) {
+            || {
+                let y = vec![[[0.0; B]; B]; num_fine];
+                (
+                    y,
+                    vec![false; num_fine],
+                    Vec::new(),
+                    vec![[[0.0; B]; B]; num_coarse],
+                )
+            },
+            |(y, seen, touched, acc), (q, column)| {
+                // Y_i = Σ_j w_jq A_ij over the touched fine block rows i.
+                for k in pt_rows.range(q) {
                     let (j, w) = (pt_rows.columns[k] as usize, pt_values[k]);
-                    for l in a_rows.range(j) {
-                        let i = a_rows.columns[l] as usize;
+                    for l in rows.range(j) {
+                        let i = rows.columns[l] as usize;
                         if !seen[i] {
                             seen[i] = true;
                             touched.push(i);
                         }
-                        y[i] += a_values[l] * w;
-                    }
-                }
-                // (Pᵀ y)_a for a ≥ b.
-                for &i in touched.iter() {
-                    let yi = y[i];
-                    for k in p_rows.range(i) {
-                        let a = p_rows.columns[k] as usize;
-                        if a >= b {
-                            acc[a] += p_values[k] * yi;
+                        // Entry l of block row j is A_ji = A_ijᵀ.
+                        let a = &values[B * B * l..B * B * (l + 1)];
+                        for (r, y) in y[i].iter_mut().enumerate() {
+                            for (c, y) in y.iter_mut().enumerate() {
+                                *y += w * a[B * c + r];
+                            }
                         }
                     }
-                    y[i] = 0.0;
+                }
+                // (Pᵀ Y)_r for block rows r ≥ q.
+                for &i in touched.iter() {
+                    for k in p_rows.range(i) {
+                        let r = p_rows.columns[k] as usize;
+                        if r >= q {
+                            let w = p_values[k];
+                            for (a, y) in acc[r]
+                                .as_flattened_mut()
+                                .iter_mut()
+                                .zip(y[i].as_flattened())
+                            {
+                                *a += w * y;
+                            }
+                        }
+                    }
+                    y[i] = [[0.0; B]; B];
                     seen[i] = false;
                 }
                 touched.clear();
-                for (v, &a) in column.iter_mut().zip(&row_idx[col_ptr[b]..col_ptr[b + 1]]) {
-                    *v = acc[a];
-                    acc[a] = 0.0;
+                let blocks = &coarse_blocks.columns[coarse_blocks.range(q)];
+                let mut out = column.iter_mut();
+                for c in 0..B {
+                    for &r in blocks {
+                        for (row, entry) in acc[r as usize].iter().enumerate() {
+                            if r as usize > q || row >= c {
+                                *out.next().expect("one value per structural entry") = entry[c];
+                            }
+                        }
+                    }
+                }
+                for &r in blocks {
+                    acc[r as usize] = [[0.0; B]; B];
                 }
             },
         );
@@ -483,8 +549,7 @@ impl TwoLevel {
         let mut lambda = 0.0;
         for _ in 0..iterations {
             // Rayleigh quotient of D⁻¹A in the D-inner product: vᵀAv / vᵀDv.
-            self.products
-                .mul(&self.a_rows, &self.a_values, &self.eigenvector, ax);
+            self.matrix.mul(&self.eigenvector, ax);
             let vav = dot(&self.eigenvector, ax);
             let vdv: f64 = self
                 .eigenvector
@@ -525,7 +590,7 @@ impl TwoLevel {
         z.iter_mut().zip(d.iter()).for_each(|(z, d)| *z += d);
         for _ in 1..self.options.chebyshev_degree {
             // res ← res − A d, without a second buffer: y = A d row by row.
-            self.products.mul_sub_f32(&self.a_rows, d, res);
+            self.matrix.mul_sub_f32(d, res);
             let rho_next = 1.0 / (2.0 * sigma - rho);
             let (c1, c2) = (rho_next * rho, 2.0 * rho_next / delta);
             for (((d, z), res), inv) in d
@@ -559,13 +624,26 @@ impl PreconditionedOperator for TwoLevel {
         self.smooth(r, &mut z, &mut d, &mut res);
         // Coarse correction of the residual r − A z.
         res.copy_from_slice(r);
-        self.products.mul_sub_f32(&self.a_rows, &z, &mut res);
-        restrict(&self.pt_rows, &self.pt_values, &res, &mut self.coarse_work);
+        self.matrix.mul_sub_f32(&z, &mut res);
+        let block = self.matrix.block;
+        restrict(
+            block,
+            &self.pt_rows,
+            &self.pt_values,
+            &res,
+            &mut self.coarse_work,
+        );
         self.coarse.solve_in_place(&mut self.coarse_work);
-        interpolate_add(&self.p_rows, &self.p_values, &self.coarse_work, &mut z);
+        interpolate_add(
+            block,
+            &self.p_rows,
+            &self.p_values,
+            &self.coarse_work,
+            &mut z,
+        );
         // Post-smoothing of r − A z.
         scratch.copy_from_slice(r);
-        self.products.mul_sub_f32(&self.a_rows, &z, &mut scratch);
+        self.matrix.mul_sub_f32(&z, &mut scratch);
         self.smooth(&scratch, &mut z, &mut d, &mut res);
         r.copy_from_slice(&z);
         self.work = [z, d, res, scratch];
@@ -662,19 +740,21 @@ fn transpose(rows: &Rows, values: &[f64], n: usize) -> (Rows, Vec<f64>) {
     (Rows { offsets, columns }, out)
 }
 
-/// The rows `a ≥ b` of column `b` of $P^\top A P$, sorted.
-fn coarse_column_structure(
-    b: usize,
-    a_rows: &Rows,
+/// The block rows `r ≥ q` of block column `q` of $P^\top A P$, sorted
+/// (`rows`: the block rows of $A$; `p_rows`, `pt_rows`: those of $P$ and
+/// $P^\top$).
+fn coarse_block_column(
+    q: usize,
+    rows: &Rows,
     p_rows: &Rows,
     pt_rows: &Rows,
     fine_seen: &mut [bool],
     coarse_seen: &mut [bool],
 ) -> Vec<u32> {
     let mut fine = Vec::new();
-    for k in pt_rows.range(b) {
-        for l in a_rows.range(pt_rows.columns[k] as usize) {
-            let i = a_rows.columns[l] as usize;
+    for k in pt_rows.range(q) {
+        for l in rows.range(pt_rows.columns[k] as usize) {
+            let i = rows.columns[l] as usize;
             if !fine_seen[i] {
                 fine_seen[i] = true;
                 fine.push(i);
@@ -685,15 +765,15 @@ fn coarse_column_structure(
     for &i in &fine {
         fine_seen[i] = false;
         for k in p_rows.range(i) {
-            let a = p_rows.columns[k];
-            if a as usize >= b && !coarse_seen[a as usize] {
-                coarse_seen[a as usize] = true;
-                column.push(a);
+            let r = p_rows.columns[k];
+            if r as usize >= q && !coarse_seen[r as usize] {
+                coarse_seen[r as usize] = true;
+                column.push(r);
             }
         }
     }
-    for &a in &column {
-        coarse_seen[a as usize] = false;
+    for &r in &column {
+        coarse_seen[r as usize] = false;
     }
     column.sort_unstable();
     column
@@ -702,86 +782,70 @@ fn coarse_column_structure(
 /// Rows per parallel task of the products.
 const CHUNK: usize = 512;
 
-/// $A$ stored for its products: by 3×3 blocks when the pattern consists of
-/// them (three DOFs per point, each point free or removed as a whole: the
-/// solids and shells here), else by the scalar rows the Galerkin product
-/// uses. A block row reads one column index per nine values and three
-/// contiguous entries of $x$, which makes the product about 1.6 times as fast
-/// as by scalar rows (the gathers of $x$, not the values, bound it). The
+/// $A$ by rows of `block`×`block` blocks: 3×3 blocks when the pattern
+/// consists of them (three DOFs per point, each point free or removed as a
+/// whole: the solids and shells here), else scalar entries. A block row
+/// reads one column index per nine values and three contiguous entries of
+/// $x$, which makes the product about 1.6 times as fast as by scalar rows
+/// (the gathers of $x$, not the values, bound it), and the Galerkin product
+/// 3.5 times as fast (0.11 s against 0.03 s on the 23k-point bar). The
 /// cycle's products read a single precision copy: the preconditioner only
 /// needs to be a fixed symmetric operator close to $A^{-1}$.
 #[derive(Debug)]
-enum Products {
-    Scalar {
-        values_f32: Vec<f32>,
-    },
-    Blocks {
-        /// Block rows; `columns` are block columns.
-        rows: Rows,
-        /// Nine lower-triangle slots per block, row-major.
-        slots: Vec<u32>,
-        values: Vec<f64>,
-        values_f32: Vec<f32>,
-    },
+struct BlockMatrix {
+    block: usize,
+    /// Block rows; `columns` are block columns.
+    rows: Rows,
+    /// The `block²` lower-triangle slots of each block, row-major.
+    slots: Vec<u32>,
+    values: Vec<f64>,
+    values_f32: Vec<f32>,
 }
 
-impl Products {
-    fn new(pattern: &HessianPattern, dofs_per_point: usize, rows: &Rows, slots: &[u32]) -> Self {
-        let blocks = (dofs_per_point == 3)
-            .then(|| block_rows(pattern, rows, slots))
-            .flatten();
-        match blocks {
-            Some((rows, slots)) => Self::Blocks {
-                values: vec![0.0; slots.len()],
-                values_f32: vec![0.0; slots.len()],
-                rows,
-                slots,
-            },
-            None => Self::Scalar {
-                values_f32: vec![0.0; slots.len()],
-            },
+impl BlockMatrix {
+    fn new(pattern: &HessianPattern, dofs_per_point: usize) -> Self {
+        let (rows, slots) = full_rows(pattern);
+        let (block, rows, slots) = match (dofs_per_point == 3)
+            .then(|| block_rows(pattern, &rows, &slots))
+            .flatten()
+        {
+            Some((rows, slots)) => (3, rows, slots),
+            None => (1, rows, slots),
+        };
+        Self {
+            block,
+            values: vec![0.0; slots.len()],
+            values_f32: vec![0.0; slots.len()],
+            rows,
+            slots,
         }
     }
 
-    /// Takes the pattern's lower-triangle values `lower`; `scalar` are
-    /// the same values already in scalar-row order.
-    fn take_values(&mut self, lower: &[f64], scalar: &[f64]) {
-        match self {
-            Self::Scalar { values_f32 } => values_f32
-                .par_iter_mut()
-                .zip(scalar.par_iter())
-                .for_each(|(v32, &v)| *v32 = v as f32),
-            Self::Blocks {
-                slots,
-                values,
-                values_f32,
-                ..
-            } => values
-                .par_iter_mut()
-                .zip(values_f32.par_iter_mut())
-                .zip(slots.par_iter())
-                .for_each(|((v, v32), &s)| {
-                    *v = lower[s as usize];
-                    *v32 = *v as f32;
-                }),
-        }
+    /// Takes the pattern's lower-triangle values.
+    fn take_values(&mut self, lower: &[f64]) {
+        self.values
+            .par_iter_mut()
+            .zip(self.values_f32.par_iter_mut())
+            .zip(self.slots.par_iter())
+            .for_each(|((v, v32), &s)| {
+                *v = lower[s as usize];
+                *v32 = *v as f32;
+            });
     }
 
-    /// $y = A x$; `scalar_rows` and `scalar_values` are $A$ by scalar rows.
-    fn mul(&self, scalar_rows: &Rows, scalar_values: &[f64], x: &[f64], y: &mut [f64]) {
-        match self {
-            Self::Scalar { .. } => scalar_product::<_, false>(scalar_rows, scalar_values, x, y),
-            Self::Blocks { rows, values, .. } => block_product::<_, false>(rows, values, x, y),
+    /// $y = A x$.
+    fn mul(&self, x: &[f64], y: &mut [f64]) {
+        match self.block {
+            1 => block_product::<_, 1, false>(&self.rows, &self.values, x, y),
+            _ => block_product::<_, 3, false>(&self.rows, &self.values, x, y),
         }
     }
 
     /// $y \mathrel{-}= \tilde A x$ with the single precision copy.
-    fn mul_sub_f32(&self, scalar_rows: &Rows, x: &[f64], y: &mut [f64]) {
-        match self {
-            Self::Scalar { values_f32 } => scalar_product::<_, true>(scalar_rows, values_f32, x, y),
-            Self::Blocks {
-                rows, values_f32, ..
-            } => block_product::<_, true>(rows, values_f32, x, y),
+    fn mul_sub_f32(&self, x: &[f64], y: &mut [f64]) {
+        match self.block {
+            1 => block_product::<_, 1, true>(&self.rows, &self.values_f32, x, y),
+            _ => block_product::<_, 3, true>(&self.rows, &self.values_f32, x, y),
         }
     }
 }
@@ -829,38 +893,24 @@ fn block_rows(pattern: &HessianPattern, rows: &Rows, slots: &[u32]) -> Option<(R
     Some((block, block_slots))
 }
 
-/// $y = A x$, or $y \mathrel{-}= A x$ if `SUB`, by scalar rows.
-fn scalar_product<V: Copy + Into<f64> + Sync, const SUB: bool>(
+/// $y = A x$, or $y \mathrel{-}= A x$ if `SUB`, by `B`×`B` block rows.
+fn block_product<V: Copy + Into<f64> + Sync, const B: usize, const SUB: bool>(
     rows: &Rows,
     values: &[V],
     x: &[f64],
     y: &mut [f64],
 ) {
-    y.par_chunks_mut(CHUNK).enumerate().for_each(|(c, y)| {
-        for (r, yi) in y.iter_mut().enumerate() {
-            let dot = row_dot(rows, values, c * CHUNK + r, x);
-            *yi = if SUB { *yi - dot } else { dot };
-        }
-    });
-}
-
-/// $y = A x$, or $y \mathrel{-}= A x$ if `SUB`, by 3×3 block rows.
-fn block_product<V: Copy + Into<f64> + Sync, const SUB: bool>(
-    rows: &Rows,
-    values: &[V],
-    x: &[f64],
-    y: &mut [f64],
-) {
-    y.par_chunks_mut(3 * CHUNK).enumerate().for_each(|(c, y)| {
-        for (r, yb) in y.chunks_exact_mut(3).enumerate() {
-            let mut acc = [0.0f64; 3];
+    y.par_chunks_mut(B * CHUNK).enumerate().for_each(|(c, y)| {
+        for (r, yb) in y.chunks_exact_mut(B).enumerate() {
+            let mut acc = [0.0f64; B];
             for k in rows.range(c * CHUNK + r) {
-                let j = 3 * rows.columns[k] as usize;
-                let (x0, x1, x2) = (x[j], x[j + 1], x[j + 2]);
-                let v = &values[9 * k..9 * k + 9];
-                for (a, acc) in acc.iter_mut().enumerate() {
-                    *acc +=
-                        v[3 * a].into() * x0 + v[3 * a + 1].into() * x1 + v[3 * a + 2].into() * x2;
+                let j = B * rows.columns[k] as usize;
+                let x: &[f64; B] = x[j..j + B].try_into().expect("B entries");
+                let v = &values[B * B * k..B * B * (k + 1)];
+                for (acc, v) in acc.iter_mut().zip(v.chunks_exact(B)) {
+                    for (v, x) in v.iter().zip(x) {
+                        *acc += (*v).into() * x;
+                    }
                 }
             }
             for (y, acc) in yb.iter_mut().zip(acc) {
@@ -870,29 +920,36 @@ fn block_product<V: Copy + Into<f64> + Sync, const SUB: bool>(
     });
 }
 
-fn row_dot<V: Copy + Into<f64>>(rows: &Rows, values: &[V], i: usize, x: &[f64]) -> f64 {
-    let range = rows.range(i);
-    rows.columns[range.clone()]
-        .iter()
-        .zip(&values[range])
-        .map(|(&j, &v)| v.into() * x[j as usize])
-        .sum()
-}
-
-/// $r_c = P^\top r$.
-fn restrict(pt_rows: &Rows, pt_values: &[f64], r: &[f64], rc: &mut [f64]) {
-    rc.par_iter_mut()
+/// $r_c = P^\top r$ for blocks of size `block`.
+fn restrict(block: usize, pt_rows: &Rows, pt_values: &[f64], r: &[f64], rc: &mut [f64]) {
+    rc.par_chunks_mut(block)
+        .with_min_len(CHUNK / block)
         .enumerate()
-        .for_each(|(b, out)| *out = row_dot(pt_rows, pt_values, b, r));
+        .for_each(|(q, out)| {
+            out.fill(0.0);
+            for k in pt_rows.range(q) {
+                let (i, w) = (block * pt_rows.columns[k] as usize, pt_values[k]);
+                for (out, r) in out.iter_mut().zip(&r[i..i + block]) {
+                    *out += w * r;
+                }
+            }
+        });
 }
 
-/// $z \mathrel{+}= P e$.
-fn interpolate_add(p_rows: &Rows, p_values: &[f64], e: &[f64], z: &mut [f64]) {
-    z.par_chunks_mut(CHUNK).enumerate().for_each(|(c, z)| {
-        for (r, zi) in z.iter_mut().enumerate() {
-            *zi += row_dot(p_rows, p_values, c * CHUNK + r, e);
-        }
-    });
+/// $z \mathrel{+}= P e$ for blocks of size `block`.
+fn interpolate_add(block: usize, p_rows: &Rows, p_values: &[f64], e: &[f64], z: &mut [f64]) {
+    z.par_chunks_mut(block * CHUNK)
+        .enumerate()
+        .for_each(|(c, z)| {
+            for (i, zi) in z.chunks_exact_mut(block).enumerate() {
+                for k in p_rows.range(c * CHUNK + i) {
+                    let (q, w) = (block * p_rows.columns[k] as usize, p_values[k]);
+                    for (z, e) in zi.iter_mut().zip(&e[q..q + block]) {
+                        *z += w * e;
+                    }
+                }
+            }
+        });
 }
 
 fn dot(a: &[f64], b: &[f64]) -> f64 {

@@ -231,6 +231,22 @@ fn block_with_removed(
 }
 
 impl Block {
+    /// The block with its stiffness values perturbed by uniform values in
+    /// ±0.1 (seeded) and its diagonal raised by 10, more than any row's sum
+    /// of perturbations, so it stays positive definite. The springs' 3×3
+    /// blocks are symmetric; these are not, which exposes a block used
+    /// transposed.
+    fn with_unsymmetric_blocks(mut self, seed: u64) -> Self {
+        let mut rng = Pcg64::seed_from_u64(seed);
+        for v in &mut self.values {
+            *v += rng.random_range(-0.1..0.1);
+        }
+        for &slot in self.pattern.diagonal_slots() {
+            self.values[slot] += 10.0;
+        }
+        self
+    }
+
     /// The two-level preconditioner of the block, updated with its values.
     fn two_level(&self) -> TwoLevel {
         let mut two_level = TwoLevel::new(
@@ -308,31 +324,47 @@ fn cg<O: PreconditionedOperator>(operator: &mut O, b: &[f64], tolerance: f64) ->
     ConjugateGradient::new().solve(operator, b, &mut x, CgStart::Zero, tolerance, 2000)
 }
 
+/// The clamped face's DOFs and the z DOF of the point nearest (2, 2, 2):
+/// the free DOFs are no longer whole points.
+fn clamped_and_one_z(points: &[Vector3<f64>]) -> Vec<usize> {
+    let mut removed = clamped_dofs(points);
+    let interior = points
+        .iter()
+        .position(|p| (p - Vector3::new(2.0, 2.0, 2.0)).norm() < 0.5)
+        .unwrap();
+    removed.push(3 * interior + 2);
+    removed
+}
+
 /// The dense prolongation over reduced fine DOFs, its coarse DOFs numbered
-/// as `TwoLevel` numbers them: as first reached while walking the free DOFs
-/// in order and each one's prolongation row in order.
+/// as `TwoLevel` numbers them: those reached by some free DOF, in the order
+/// of their global index `dofs_per_point · q + c`.
 fn dense_prolongation(
     pattern: &HessianPattern,
     prolongation: &Prolongation,
     dofs_per_point: usize,
 ) -> DMatrix<f64> {
-    let mut index = vec![usize::MAX; dofs_per_point * prolongation.num_coarse()];
     let mut entries = Vec::new();
-    let mut m = 0;
+    let mut reached = vec![false; dofs_per_point * prolongation.num_coarse()];
     for (r, &dof) in pattern.free_dofs().iter().enumerate() {
         let (p, c) = (dof / dofs_per_point, dof % dofs_per_point);
         for (q, w) in prolongation.row(p) {
-            let a = &mut index[dofs_per_point * q + c];
-            if *a == usize::MAX {
-                *a = m;
-                m += 1;
-            }
-            entries.push((r, *a, w));
+            reached[dofs_per_point * q + c] = true;
+            entries.push((r, dofs_per_point * q + c, w));
         }
     }
+    let index: Vec<usize> = reached
+        .iter()
+        .scan(0, |next, &r| {
+            let i = *next;
+            *next += usize::from(r);
+            Some(i)
+        })
+        .collect();
+    let m = reached.iter().filter(|&&r| r).count();
     let mut p = DMatrix::zeros(pattern.num_free(), m);
     for (r, a, w) in entries {
-        p[(r, a)] += w;
+        p[(r, index[a])] += w;
     }
     p
 }
@@ -343,7 +375,14 @@ fn dense_prolongation(
 
 #[test]
 fn the_coarse_operator_is_the_galerkin_product_of_the_prolongation_and_the_matrix() {
-    let block = block(5, 1);
+    // By 3×3 blocks (whole points free) and by scalar entries (not).
+    assert_galerkin_product(&block(5, 1).with_unsymmetric_blocks(2));
+    let block = block_with_removed(5, 1, clamped_and_one_z).with_unsymmetric_blocks(2);
+    assert_eq!(block.pattern.num_free() % 3, 2);
+    assert_galerkin_product(&block);
+}
+
+fn assert_galerkin_product(block: &Block) {
     let two_level = block.two_level();
     let a = block.pattern.to_dense(&block.values);
     let p = dense_prolongation(&block.pattern, &block.prolongation, 3);
@@ -388,7 +427,7 @@ fn the_coarse_operator_is_the_galerkin_product_of_the_prolongation_and_the_matri
 
 #[test]
 fn the_product_with_the_matrix_equals_the_patterns_symmetric_product() {
-    let block = block(5, 2);
+    let block = block(5, 2).with_unsymmetric_blocks(4);
     let two_level = block.two_level();
     let x = block.random_vector(3);
     let (mut y, mut expected) = (vec![0.0; x.len()], vec![0.0; x.len()]);
@@ -1164,15 +1203,7 @@ fn a_point_with_only_some_dofs_removed_falls_back_to_scalar_rows_and_still_preco
     // The clamped face plus the z DOF of one interior point: the free DOFs
     // are no longer whole points, so the products use scalar rows instead of
     // 3×3 blocks.
-    let block = block_with_removed(8, 9, |points| {
-        let mut removed = clamped_dofs(points);
-        let interior = points
-            .iter()
-            .position(|p| (p - Vector3::new(4.0, 4.0, 4.0)).norm() < 0.5)
-            .unwrap();
-        removed.push(3 * interior + 2);
-        removed
-    });
+    let block = block_with_removed(8, 9, clamped_and_one_z);
     assert_eq!(block.pattern.num_free() % 3, 2);
     let (pattern, values) = (&block.pattern, &block.values);
     let mut two_level = block.two_level();
