@@ -189,6 +189,26 @@ fn cylinder_crush_closes_the_plates_within_tolerance() {
     );
 }
 
+#[test]
+fn clamped_cylinder_crush_holds_one_ring_and_moves_the_other() {
+    // Ten steps of a 16 × 9 tube with its end rings in two pin groups: the
+    // bottom ring stays at z = 0, the top one moves down at 0.5 m/s for
+    // 0.01 s, to z = 0.995, exactly (pins are not projected).
+    let dir = tempfile::tempdir().unwrap();
+    let report = run_scene(
+        "cylinder_crush_clamped",
+        dir.path(),
+        &["mesh.around=16", "mesh.along=8", "time.duration=0.01"],
+    );
+    let analysis = &report["result"]["analysis"];
+    assert_eq!(number(analysis, "pinned_samples"), 32.0, "{analysis}");
+    assert!(number(analysis, "max_step_violation") <= 1e-2, "{analysis}");
+    let x = obj_vertices(&dir.path().join("final.obj"));
+    let at = |z: f64| x.iter().filter(|p| (p[2] - z).abs() < 1e-12).count();
+    assert_eq!(at(0.0), 16);
+    assert_eq!(at(0.995), 16);
+}
+
 /// Length of the polyline through `points`.
 fn polyline_length(points: &[[f64; 3]]) -> f64 {
     points
@@ -355,6 +375,22 @@ fn bad_scene_keys_are_named() {
         &["sheet.pin_regions=[{ shape = \"sphere\", centre = [2.0, 2.0, 0.0], radius = 0.1 }]"],
     );
     assert!(err.contains("sheet.pin_regions[0]"), "{err}");
+    let corner = "{ region = { shape = \"sphere\", centre = [0.5, 0.5, 0.0], radius = 0.01 } }";
+    let err = run_error(
+        &square,
+        &[&format!("sheet.pin_groups=[{corner}, {corner}]")],
+    );
+    assert!(err.contains("sheet.pin_groups[1].region"), "{err}");
+    assert!(err.contains("earlier group pins too"), "{err}");
+    let err = run_error(
+        &square,
+        &[
+            "sheet.pin_groups=[{ region = { shape = \"sphere\", centre = [0.0, 0.0, 0.0], \
+           radius = 0.01 }, motion = { type = \"translation\", velocity = [0.0, 0.0, 1.0], \
+           ramp = -1.0 } }]",
+        ],
+    );
+    assert!(err.contains("sheet.pin_groups[0].motion.ramp"), "{err}");
     let err = run_error(&square, &["sheet.obstacle_velocities=[[0.0, 0.0, 1.0]]"]);
     assert!(err.contains("sheet.obstacle_velocities"), "{err}");
     let err = run_error(

@@ -167,7 +167,8 @@ impl PinMotion {
     }
 }
 
-/// Pinned samples following a [`PinMotion`] from their positions at `start`.
+/// A group of pinned samples following a [`PinMotion`] from their
+/// positions at `start`.
 #[derive(Debug, Clone)]
 struct KinematicPins {
     motion: PinMotion,
@@ -215,7 +216,8 @@ pub struct Simulation {
     obstacle_shapes: Vec<Arc<dyn SignedDistance>>,
     obstacle_velocities: Vec<Vector3<f64>>,
     obstacle_offsets: Vec<Vector3<f64>>,
-    pin_motion: Option<KinematicPins>,
+    /// Groups of pinned samples that move; the other pinned samples stay.
+    pin_motions: Vec<KinematicPins>,
     /// (sample, obstacle) of the contacts of the last projection.
     contacts: Vec<(usize, usize)>,
     /// Length scale of the contact constraints (mean rest neighbour spacing
@@ -332,7 +334,7 @@ impl Simulation {
             obstacle_shapes: Vec::new(),
             obstacle_velocities: Vec::new(),
             obstacle_offsets: Vec::new(),
-            pin_motion: None,
+            pin_motions: Vec::new(),
             contacts: Vec::new(),
             contact_scale: 1.0,
             bending,
@@ -418,28 +420,63 @@ impl Simulation {
             .collect();
     }
 
-    /// Moves the pinned samples along `motion` from where they are now
-    /// (`None`: they stay where they are).
+    /// Moves all pinned samples along `motion` from where they are now
+    /// (`None`: they stay where they are); replaces any earlier motions.
     ///
     /// # Errors
     /// [`IsometryError::InvalidParameter`] for a negative ramp, a non-finite
     /// velocity or a zero rotation axis.
     pub fn set_pin_motion(&mut self, motion: Option<PinMotion>) -> Result<()> {
-        self.pin_motion = match motion {
-            None => None,
-            Some(motion) => {
-                motion.check()?;
-                let reference = (0..self.x.len())
-                    .filter(|&a| !self.free[a])
-                    .map(|a| (a, self.x[a]))
-                    .collect();
-                Some(KinematicPins {
-                    motion,
-                    start: self.time,
-                    reference,
-                })
+        let pinned: Vec<usize> = (0..self.x.len()).filter(|&a| !self.free[a]).collect();
+        self.set_pin_motions(motion.map(|m| (pinned, m)).into_iter().collect())
+    }
+
+    /// Moves each group of pinned samples along its own motion from where
+    /// they are now (two clamps moving apart, a clamp and a fixed end);
+    /// pinned samples in no group stay where they are. Replaces any earlier
+    /// motions.
+    ///
+    /// # Errors
+    /// - [`IsometryError::SampleOutOfRange`] for a sample index beyond the
+    ///   sheet;
+    /// - [`IsometryError::PinGroup`] for a sample that is not pinned or that
+    ///   an earlier group lists too;
+    /// - as [`set_pin_motion`](Self::set_pin_motion) for an unusable motion.
+    pub fn set_pin_motions(&mut self, groups: Vec<(Vec<usize>, PinMotion)>) -> Result<()> {
+        let mut group_of = vec![None; self.x.len()];
+        for (g, (samples, motion)) in groups.iter().enumerate() {
+            motion.check()?;
+            for &a in samples {
+                let reason = match group_of.get(a) {
+                    None => {
+                        return Err(IsometryError::SampleOutOfRange {
+                            what: "pin-motion group",
+                            index: a,
+                            num_samples: self.x.len(),
+                        });
+                    }
+                    Some(Some(_)) => Some("an earlier group lists too"),
+                    Some(None) if self.free[a] => Some("is not pinned"),
+                    Some(None) => None,
+                };
+                if let Some(reason) = reason {
+                    return Err(IsometryError::PinGroup {
+                        group: g,
+                        sample: a,
+                        reason,
+                    });
+                }
+                group_of[a] = Some(g);
             }
-        };
+        }
+        self.pin_motions = groups
+            .into_iter()
+            .map(|(samples, motion)| KinematicPins {
+                motion,
+                start: self.time,
+                reference: samples.into_iter().map(|a| (a, self.x[a])).collect(),
+            })
+            .collect();
         Ok(())
     }
 
@@ -538,7 +575,7 @@ impl Simulation {
         let damped = 1.0 + self.options.damping_step();
         let count = self.euler_matrix.n;
         let mut x0 = self.x.clone();
-        if let Some(pins) = &self.pin_motion {
+        for pins in &self.pin_motions {
             let t = self.time + dt - pins.start;
             for &(a, p) in &pins.reference {
                 x0[a] = pins.motion.apply(&p, t);

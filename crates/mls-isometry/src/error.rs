@@ -67,6 +67,17 @@ pub enum IsometryError {
         /// Number of samples.
         num_samples: usize,
     },
+    /// A group of [`crate::Simulation::set_pin_motions`] lists a sample that
+    /// is not pinned or that an earlier group lists too.
+    #[error("pin-motion group {group} lists sample {sample}, which {reason}")]
+    PinGroup {
+        /// Index of the group.
+        group: usize,
+        /// The sample.
+        sample: usize,
+        /// What is wrong with it.
+        reason: &'static str,
+    },
     /// A per-sample array has the wrong length.
     #[error("`{name}` has {len} entries, expected {expected}")]
     Length {

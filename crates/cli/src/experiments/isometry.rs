@@ -3,8 +3,9 @@
 //! bending and the pins, steps in time with Fast Projections, and writes
 //! `final.obj`.
 //!
-//! Pins come from `sheet.pins` and `sheet.pin_regions` and may follow
-//! `sheet.pin_motion`; obstacles may move at `sheet.obstacle_velocities`; a
+//! Pins come from `sheet.pins` and `sheet.pin_regions`, which may follow
+//! `sheet.pin_motion`, and from `sheet.pin_groups`, each with its own
+//! motion; obstacles may move at `sheet.obstacle_velocities`; a
 //! `[substrate]` adds coupling constraints whose targets follow its
 //! compression. `[relaxation]` damps the motion (mass-proportional, time
 //! constant `damping_time`) and ends the run once no sample has moved
@@ -117,8 +118,8 @@ pub fn run(
         },
         damping_time: scene.relaxation.damping_time,
     };
-    let pins = pinned_samples(scene, samples.rest_positions())?;
-    let pins = &pins;
+    let pinned = pinned_samples(scene, samples.rest_positions())?;
+    let pins = &pinned.all;
     let mut sim = Simulation::new(
         samples.rest_positions().to_vec(),
         samples.masses().to_vec(),
@@ -165,7 +166,16 @@ pub fn run(
             .collect();
         sim.set_positions(x)?;
     }
-    sim.set_pin_motion(scene.sheet.pin_motion.map(pin_motion))?;
+    let ungrouped = scene
+        .sheet
+        .pin_motion
+        .map(|m| (pinned.ungrouped.clone(), pin_motion(m)));
+    let grouped = pinned
+        .groups
+        .iter()
+        .zip(&scene.sheet.pin_groups)
+        .filter_map(|(samples, group)| Some((samples.clone(), pin_motion(group.motion?))));
+    sim.set_pin_motions(ungrouped.into_iter().chain(grouped).collect())?;
     let substrate = match &scene.substrate {
         Some(s) => {
             let (coupling, rest_targets, centre) =
@@ -385,21 +395,58 @@ pub fn run(
     })
 }
 
-/// `sheet.pins` with the samples whose rest position lies inside a
-/// `sheet.pin_regions` shape, sorted and without repeats.
-fn pinned_samples(scene: &IsometryScene, rest: &[Vector3<f64>]) -> Result<Vec<usize>> {
-    let regions = obstacles(&scene.sheet.pin_regions, "sheet.pin_regions")?;
-    let mut pins = scene.sheet.pins.clone();
-    for (r, region) in regions.iter().enumerate() {
-        let before = pins.len();
-        pins.extend((0..rest.len()).filter(|&a| region.distance(&rest[a]) <= 0.0));
-        if pins.len() == before {
-            anyhow::bail!("key `sheet.pin_regions[{r}]` contains no sample");
+/// The pinned samples of a scene.
+struct Pins {
+    /// All of them, sorted and without repeats.
+    all: Vec<usize>,
+    /// `sheet.pins` and the samples inside a `sheet.pin_regions` shape.
+    ungrouped: Vec<usize>,
+    /// The samples inside each `sheet.pin_groups` region.
+    groups: Vec<Vec<usize>>,
+}
+
+/// The pinned samples: `sheet.pins`, and those whose rest position lies
+/// inside a `sheet.pin_regions` or `sheet.pin_groups` shape. A region that
+/// contains no sample, and a sample of a group that is pinned otherwise
+/// too, are errors naming the key.
+fn pinned_samples(scene: &IsometryScene, rest: &[Vector3<f64>]) -> Result<Pins> {
+    let inside = |region: &Obstacle, key: String| -> Result<Vec<usize>> {
+        let samples: Vec<usize> = (0..rest.len())
+            .filter(|&a| region.distance(&rest[a]) <= 0.0)
+            .collect();
+        if samples.is_empty() {
+            anyhow::bail!("key `{key}` contains no sample");
         }
+        Ok(samples)
+    };
+    let regions = obstacles(&scene.sheet.pin_regions, "sheet.pin_regions")?;
+    let mut ungrouped = scene.sheet.pins.clone();
+    for (r, region) in regions.iter().enumerate() {
+        ungrouped.extend(inside(region, format!("sheet.pin_regions[{r}]"))?);
     }
-    pins.sort_unstable();
-    pins.dedup();
-    Ok(pins)
+    ungrouped.sort_unstable();
+    ungrouped.dedup();
+    let mut all = ungrouped.clone();
+    let mut groups = Vec::new();
+    for (g, group) in scene.sheet.pin_groups.iter().enumerate() {
+        let key = format!("sheet.pin_groups[{g}].region");
+        let region = Obstacle::try_from(group.region.clone()).with_context(|| key.clone())?;
+        let samples = inside(&region, key.clone())?;
+        if let Some(a) = samples.iter().find(|a| all.binary_search(a).is_ok()) {
+            anyhow::bail!(
+                "key `{key}` contains sample {a}, which `sheet.pins`, `sheet.pin_regions` or an \
+                 earlier group pins too"
+            );
+        }
+        all.extend(&samples);
+        all.sort_unstable();
+        groups.push(samples);
+    }
+    Ok(Pins {
+        all,
+        ungrouped,
+        groups,
+    })
 }
 
 /// The obstacles of `specs`; errors name `key[i]`.

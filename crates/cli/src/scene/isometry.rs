@@ -117,8 +117,13 @@ pub struct Sheet {
     /// one of these shapes (the obstacle shapes) is pinned too.
     #[serde(default)]
     pub pin_regions: Vec<ObstacleSpec>,
-    /// `[sheet.pin_motion]`: the pinned samples move (a hanger, a clamp).
+    /// `[sheet.pin_motion]`: the samples of `pins` and `pin_regions` move
+    /// (a hanger, a clamp).
     pub pin_motion: Option<PinMotionSpec>,
+    /// `[[sheet.pin_groups]]`: further pinned samples by region, each group
+    /// with its own motion (two clamps, or a clamp and a held end).
+    #[serde(default)]
+    pub pin_groups: Vec<PinGroup>,
     /// Gravitational acceleration in m/s².
     #[serde(default = "default_gravity")]
     pub gravity: [f64; 3],
@@ -133,6 +138,17 @@ pub struct Sheet {
     /// Seeded random displacement of the initial positions, to break
     /// symmetry (the rest coordinates stay those of the unperturbed sheet).
     pub perturbation: Option<Perturbation>,
+}
+
+/// One of `[[sheet.pin_groups]]`.
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct PinGroup {
+    /// The samples whose rest position lies inside this shape (an obstacle
+    /// shape) are pinned.
+    pub region: ObstacleSpec,
+    /// Their motion; absent: they stay where they start.
+    pub motion: Option<PinMotionSpec>,
 }
 
 /// `sheet.pin_motion`.
@@ -159,6 +175,22 @@ pub enum PinMotionSpec {
         #[serde(default)]
         ramp: f64,
     },
+}
+
+impl PinMotionSpec {
+    /// Range-checks the motion of key `key`.
+    fn check(&self, key: &str) -> Result<()> {
+        match self {
+            Self::Translation { ramp, .. } => {
+                check::in_half_open(&format!("{key}.ramp"), *ramp, 0.0, f64::INFINITY)
+            }
+            Self::Rotation { axis, ramp, .. } => {
+                check::in_half_open(&format!("{key}.ramp"), *ramp, 0.0, f64::INFINITY)?;
+                let norm = axis.iter().map(|a| a * a).sum::<f64>().sqrt();
+                check::positive(&format!("{key}.axis (its length)"), norm)
+            }
+        }
+    }
 }
 
 /// `sheet.perturbation`.
@@ -240,6 +272,7 @@ impl Default for Sheet {
             gravity: default_gravity(),
             pin_regions: Vec::new(),
             pin_motion: None,
+            pin_groups: Vec::new(),
             obstacles: Vec::new(),
             obstacle_velocities: Vec::new(),
             perturbation: None,
@@ -423,6 +456,7 @@ impl IsometryScene {
             .obstacles
             .iter_mut()
             .chain(&mut self.sheet.pin_regions)
+            .chain(self.sheet.pin_groups.iter_mut().map(|g| &mut g.region))
         {
             o.resolve_paths(base);
         }
@@ -466,16 +500,13 @@ impl IsometryScene {
         if let Some(p) = &self.sheet.perturbation {
             check::in_half_open("sheet.perturbation.amplitude", p.amplitude, 0.0, 0.5)?;
         }
-        match &self.sheet.pin_motion {
-            Some(PinMotionSpec::Translation { ramp, .. }) => {
-                check::in_half_open("sheet.pin_motion.ramp", *ramp, 0.0, f64::INFINITY)?
+        if let Some(motion) = &self.sheet.pin_motion {
+            motion.check("sheet.pin_motion")?;
+        }
+        for (g, group) in self.sheet.pin_groups.iter().enumerate() {
+            if let Some(motion) = &group.motion {
+                motion.check(&format!("sheet.pin_groups[{g}].motion"))?;
             }
-            Some(PinMotionSpec::Rotation { axis, ramp, .. }) => {
-                check::in_half_open("sheet.pin_motion.ramp", *ramp, 0.0, f64::INFINITY)?;
-                let norm = axis.iter().map(|a| a * a).sum::<f64>().sqrt();
-                check::positive("sheet.pin_motion.axis (its length)", norm)?;
-            }
-            None => {}
         }
         if let Some(s) = &self.substrate {
             check::in_open_closed("substrate.compression", s.compression, 0.0, 0.99)?;

@@ -99,6 +99,86 @@ fn rotating_pins_turn_the_sheet_rigidly_without_gravity() {
 }
 
 #[test]
+fn pin_groups_follow_their_own_motions_and_ungrouped_pins_stay() {
+    // A 4 × 4 sheet without gravity: the edge y = 0 is pinned in no group
+    // and stays; the two far corners are each a group, one rising and one
+    // sinking (a twist, which needs no stretching).
+    let cells = 4;
+    let mesh = sheet(0.4, cells, 0.0, 1);
+    let held: Vec<usize> = (0..=cells).collect();
+    let (left, right) = ((cells + 1) * cells, (cells + 1) * (cells + 1) - 1);
+    let mut pins = held.clone();
+    pins.extend([left, right]);
+    let mut sim = simulation(&mesh, &pins, Vector3::zeros());
+    let rest = sim.positions().to_vec();
+    let speed = 0.1;
+    let motion = |v: f64| PinMotion::Translation {
+        velocity: Vector3::new(0.0, 0.0, v),
+        ramp: 0.0,
+    };
+    sim.set_pin_motions(vec![
+        (vec![left], motion(speed)),
+        (vec![right], motion(-speed)),
+    ])
+    .unwrap();
+    let tolerance = sim.options().projection.tolerance;
+    for _ in 0..50 {
+        let stats = sim.step().unwrap();
+        assert!(stats.projection.violation <= tolerance, "{stats:?}");
+    }
+    // After 50 steps of 1 ms at full speed: 5 mm each way.
+    let x = sim.positions();
+    let shift = Vector3::new(0.0, 0.0, speed * 0.05);
+    assert!(
+        (x[left] - (rest[left] + shift)).norm() < 1e-12,
+        "{}",
+        x[left]
+    );
+    assert!(
+        (x[right] - (rest[right] - shift)).norm() < 1e-12,
+        "{}",
+        x[right]
+    );
+    for &p in &held {
+        assert_eq!(x[p], rest[p], "pinned sample {p} moved");
+    }
+}
+
+#[test]
+fn pin_groups_of_free_repeated_or_unknown_samples_are_named_errors() {
+    let mesh = sheet(0.4, 4, 0.0, 1);
+    let mut sim = simulation(&mesh, &[0, 1], Vector3::zeros());
+    let still = PinMotion::Translation {
+        velocity: Vector3::zeros(),
+        ramp: 0.0,
+    };
+    let err = sim.set_pin_motions(vec![(vec![0, 2], still)]).unwrap_err();
+    assert!(
+        matches!(err, IsometryError::PinGroup { group: 0, sample: 2, reason } if reason.contains("not pinned")),
+        "{err}"
+    );
+    let err = sim
+        .set_pin_motions(vec![(vec![0], still), (vec![1, 0], still)])
+        .unwrap_err();
+    assert!(
+        matches!(
+            err,
+            IsometryError::PinGroup {
+                group: 1,
+                sample: 0,
+                ..
+            }
+        ),
+        "{err}"
+    );
+    let err = sim.set_pin_motions(vec![(vec![99], still)]).unwrap_err();
+    assert!(
+        matches!(err, IsometryError::SampleOutOfRange { index: 99, .. }),
+        "{err}"
+    );
+}
+
+#[test]
 fn a_moving_plate_pushes_the_sheet() {
     // A free flat sheet at z = 0 and a plate (half-space z < −0.01) rising at
     // 0.5 m/s, no gravity: after 0.1 s the plate is at z = 0.04 and the
