@@ -440,7 +440,7 @@ impl Simulation {
     /// - [`IsometryError::SampleOutOfRange`] for a sample index beyond the
     ///   sheet;
     /// - [`IsometryError::PinGroup`] for a sample that is not pinned or that
-    ///   an earlier group lists too;
+    ///   a group lists twice (or an earlier group lists too);
     /// - as [`set_pin_motion`](Self::set_pin_motion) for an unusable motion.
     pub fn set_pin_motions(&mut self, groups: Vec<(Vec<usize>, PinMotion)>) -> Result<()> {
         let mut group_of = vec![None; self.x.len()];
@@ -455,6 +455,7 @@ impl Simulation {
                             num_samples: self.x.len(),
                         });
                     }
+                    Some(Some(h)) if *h == g => Some("the group lists twice"),
                     Some(Some(_)) => Some("an earlier group lists too"),
                     Some(None) if self.free[a] => Some("is not pinned"),
                     Some(None) => None,

@@ -68,7 +68,7 @@ pub enum IsometryError {
         num_samples: usize,
     },
     /// A group of [`crate::Simulation::set_pin_motions`] lists a sample that
-    /// is not pinned or that an earlier group lists too.
+    /// is not pinned, or one that it or an earlier group lists already.
     #[error("pin-motion group {group} lists sample {sample}, which {reason}")]
     PinGroup {
         /// Index of the group.

@@ -171,6 +171,11 @@ fn pin_groups_of_free_repeated_or_unknown_samples_are_named_errors() {
         ),
         "{err}"
     );
+    let err = sim.set_pin_motions(vec![(vec![1, 1], still)]).unwrap_err();
+    assert!(
+        matches!(err, IsometryError::PinGroup { group: 0, sample: 1, reason } if reason.contains("twice")),
+        "{err}"
+    );
     let err = sim.set_pin_motions(vec![(vec![99], still)]).unwrap_err();
     assert!(
         matches!(err, IsometryError::SampleOutOfRange { index: 99, .. }),
