@@ -622,3 +622,39 @@ fn a_dropped_object_rests_on_the_plane() {
     let touching = points.iter().filter(|p| p[1] - plane < 1e-6).count();
     assert!(touching >= 3, "{touching} points on the plane");
 }
+
+#[test]
+fn bench_veo_runs_with_either_solver_and_rejects_an_unknown_one() {
+    // The 10 mm bar (525 points, 1.5k free DOFs): `auto` keeps the direct
+    // solver there, `two_level` forces the other; both time the four cases.
+    for (solver, two_level) in [("auto", false), ("two_level", true)] {
+        let out = dreb(&[
+            "bench",
+            "veo",
+            "--repeats",
+            "1",
+            "--solver",
+            solver,
+            "--json",
+        ]);
+        out.expect_code(0);
+        let report: serde_json::Value = serde_json::from_str(&out.stdout).unwrap();
+        assert_eq!(report["two_level"], two_level, "{report}");
+        assert_eq!(report["points"], 525, "{report}");
+        let measurements = report["measurements"].as_array().unwrap();
+        assert_eq!(measurements.len(), 4, "{report}");
+        assert!(
+            measurements
+                .iter()
+                .all(|m| m["seconds"].as_f64().unwrap() > 0.0),
+            "{report}"
+        );
+    }
+    let out = dreb(&["bench", "veo", "--solver", "cholesky"]);
+    out.expect_code(2);
+    assert!(
+        out.stderr.contains("unknown variant `cholesky`"),
+        "{}",
+        out.stderr
+    );
+}

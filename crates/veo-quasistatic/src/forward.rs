@@ -136,10 +136,12 @@ use crate::object::ElasticObject;
 pub const RIGID_MODE_DAMPING: f64 = 1e-8;
 
 /// Free DOFs from which [`ForwardSolver::Auto`] uses the two-level solver
-/// (module docs). Below it the direct solver is about as fast and its steps
-/// are exact: on the 5 mm bar (9.7k DOFs, 0.09 s per factorisation) frames
-/// took 0.24–0.53 s direct and 0.23–0.36 s two-level.
-pub const TWO_LEVEL_MIN_DOFS: usize = 20_000;
+/// (module docs). `dreb bench veo --solver direct|two_level` on the clamped
+/// bar, warm frame and 30-frame epoch, direct against two-level: 2.7k DOFs
+/// 0.023 / 0.034 s and 1.3 / 1.6 s; 6.7k DOFs 0.13 / 0.10 s and 7.2 / 5.9 s;
+/// 9.7k DOFs 0.29 / 0.12 s and 11.5 / 6.9 s; 18k DOFs 1.07 / 0.29 s and
+/// 46 / 14 s.
+pub const TWO_LEVEL_MIN_DOFS: usize = 5_000;
 
 /// The coarse grid's cell over the sampling spacing: every 27th point or so
 /// is coarse. Ratio 2 gives a coarse system eight times

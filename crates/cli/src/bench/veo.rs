@@ -14,8 +14,8 @@ use nalgebra::Vector3;
 use serde::Serialize;
 use veo_quasistatic::bar::{self, Bar};
 use veo_quasistatic::{
-    ForwardOptions, GradientMethod, LameField, Learner, LearningOptions, Loads, Observation,
-    Simulator,
+    ForwardOptions, ForwardSolver, GradientMethod, LameField, Learner, LearningOptions, Loads,
+    Observation, Simulator,
 };
 
 /// Options of `dreb bench veo`.
@@ -27,9 +27,21 @@ pub struct VeoBenchArgs {
     /// Timed repetitions of each measurement; the fastest is reported.
     #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u32).range(1..))]
     repeats: u32,
+    /// Forward solver: `auto` (the two-level solver from
+    /// `veo_quasistatic::TWO_LEVEL_MIN_DOFS` free DOFs on), `direct` or
+    /// `two_level`.
+    #[arg(long, default_value = "auto", value_parser = parse_solver)]
+    solver: ForwardSolver,
     /// Print JSON instead of a table.
     #[arg(long)]
     json: bool,
+}
+
+/// A [`ForwardSolver`] by its scene-file name (`forward.solver`).
+fn parse_solver(name: &str) -> Result<ForwardSolver, String> {
+    use serde::de::IntoDeserializer;
+    use serde::de::value::Error;
+    serde::Deserialize::deserialize(name.into_deserializer()).map_err(|e: Error| e.to_string())
 }
 
 /// One measurement.
@@ -48,6 +60,8 @@ struct Report {
     load_average: Option<f64>,
     spacing: f64,
     points: usize,
+    /// Whether the forward and adjoint solves use the two-level solver.
+    two_level: bool,
     threads: usize,
     measurements: Vec<Measurement>,
 }
@@ -58,7 +72,11 @@ pub fn run(args: &VeoBenchArgs) -> Result<ExitCode> {
     let n = bar.len();
     let truth = bar.true_field()?;
     let object = bar.clamped_object(truth.clone())?;
-    let sim = Simulator::try_new(object, ForwardOptions::default())?;
+    let options = ForwardOptions {
+        solver: args.solver,
+        ..ForwardOptions::default()
+    };
+    let sim = Simulator::try_new(object, options.clone())?;
     let forces = bar
         .load_cases()?
         .iter()
@@ -74,6 +92,7 @@ pub fn run(args: &VeoBenchArgs) -> Result<ExitCode> {
         load_average: super::load_average(),
         spacing: args.spacing,
         points: n,
+        two_level: sim.uses_two_level(),
         threads: rayon::current_num_threads(),
         measurements: Vec::new(),
     };
@@ -83,7 +102,7 @@ pub fn run(args: &VeoBenchArgs) -> Result<ExitCode> {
     // of the previous repetition of the same solve into the next.
     let new_simulator = || -> Result<Simulator> {
         let object = bar.clamped_object(truth.clone())?;
-        Ok(Simulator::try_new(object, ForwardOptions::default())?)
+        Ok(Simulator::try_new(object, options.clone())?)
     };
     let mut iterations = 0;
     let seconds = fastest(args.repeats, new_simulator, |sim| {
@@ -201,10 +220,15 @@ fn print_table(report: &Report) {
         println!("load average (1 min): {load:.2}");
     }
     println!(
-        "clamped bar, spacing {} mm: {} points, {} threads",
+        "clamped bar, spacing {} mm: {} points, {} threads, {} solver",
         report.spacing * 1e3,
         report.points,
-        report.threads
+        report.threads,
+        if report.two_level {
+            "two-level"
+        } else {
+            "direct"
+        }
     );
     println!("{:<62} {:>12} {:>8}", "case", "time [s]", "Newton");
     for m in &report.measurements {
