@@ -220,43 +220,9 @@ impl TwoLevel {
         }
         let matrix = BlockMatrix::new(pattern, dofs_per_point);
         let block = matrix.block;
-
-        // A fine block is a free point (block 3) or a free DOF (block 1); a
-        // coarse block likewise a coarse point or one of its DOFs.
-        let free = pattern.free_dofs();
-        let key = |i: usize, q: usize| {
-            if block == 1 {
-                dofs_per_point * q + free[i] % dofs_per_point
-            } else {
-                q
-            }
-        };
-        let point = |i: usize| free[block * i] / dofs_per_point;
         let num_fine = n / block;
-        let mut coarse_index = vec![u32::MAX; prolongation.num_coarse() * dofs_per_point / block];
-        for i in 0..num_fine {
-            for (q, _) in prolongation.row(point(i)) {
-                coarse_index[key(i, q)] = 0;
-            }
-        }
-        let mut num_coarse = 0u32;
-        for c in coarse_index.iter_mut().filter(|c| **c == 0) {
-            *c = num_coarse;
-            num_coarse += 1;
-        }
-        let mut p_rows = Rows {
-            offsets: vec![0],
-            columns: Vec::new(),
-        };
-        let mut p_values = Vec::new();
-        for i in 0..num_fine {
-            for (q, w) in prolongation.row(point(i)) {
-                p_rows.columns.push(coarse_index[key(i, q)]);
-                p_values.push(w);
-            }
-            p_rows.offsets.push(p_rows.columns.len());
-        }
-        let num_coarse = num_coarse as usize;
+        let (p_rows, p_values, num_coarse) =
+            block_prolongation(pattern, dofs_per_point, block, prolongation);
         let (pt_rows, pt_values) = transpose(&p_rows, &p_values, num_coarse);
 
         let columns: Vec<Vec<u32>> = (0..num_coarse)
@@ -715,6 +681,54 @@ fn full_rows(pattern: &HessianPattern) -> (Rows, Vec<u32>) {
         }
     }
     (Rows { offsets, columns }, slots)
+}
+
+/// $P$ by fine block rows for blocks of size `block` (1 or
+/// `dofs_per_point`): a fine block is a free point (or a free DOF), a coarse
+/// block a coarse point (or one of its DOFs). Coarse blocks that no free
+/// block reaches are dropped, the others numbered in the order of their
+/// global index. Returns the rows, their weights and the number of coarse
+/// blocks.
+fn block_prolongation(
+    pattern: &HessianPattern,
+    dofs_per_point: usize,
+    block: usize,
+    prolongation: &Prolongation,
+) -> (Rows, Vec<f64>, usize) {
+    let free = pattern.free_dofs();
+    let key = |i: usize, q: usize| {
+        if block == 1 {
+            dofs_per_point * q + free[i] % dofs_per_point
+        } else {
+            q
+        }
+    };
+    let point = |i: usize| free[block * i] / dofs_per_point;
+    let num_fine = free.len() / block;
+    let mut coarse_index = vec![u32::MAX; prolongation.num_coarse() * dofs_per_point / block];
+    for i in 0..num_fine {
+        for (q, _) in prolongation.row(point(i)) {
+            coarse_index[key(i, q)] = 0;
+        }
+    }
+    let mut num_coarse = 0u32;
+    for c in coarse_index.iter_mut().filter(|c| **c == 0) {
+        *c = num_coarse;
+        num_coarse += 1;
+    }
+    let mut rows = Rows {
+        offsets: vec![0],
+        columns: Vec::new(),
+    };
+    let mut weights = Vec::new();
+    for i in 0..num_fine {
+        for (q, w) in prolongation.row(point(i)) {
+            rows.columns.push(coarse_index[key(i, q)]);
+            weights.push(w);
+        }
+        rows.offsets.push(rows.columns.len());
+    }
+    (rows, weights, num_coarse as usize)
 }
 
 /// Compressed rows of the transpose of an `n`-column matrix.
