@@ -297,25 +297,32 @@ pub(crate) fn build_tree(points: &[Vector3<f64>]) -> ImmutableKdTree<f64, 3> {
         .expect("point indices must fit in u32 (kiddo's item type)")
 }
 
-/// The `k ≥ 1` points of the tree nearest to `query`, as `(squared
-/// distance, index)` sorted lexicographically: ties at the `k`-th distance
-/// go to the smaller indices, whatever the tree returns among them.
-pub(crate) fn k_nearest_to(
+/// The `k ≥ 1` points of `tree` (built from `points`) nearest to `query`,
+/// as `(squared distance, index)` sorted lexicographically: ties at the
+/// `k`-th distance go to the smaller indices, whatever the tree returns
+/// among them. The `k + 1` nearest settle the `k` nearest unless the `k`-th
+/// and the `(k + 1)`-th are (nearly) tied; only then is the ball of the
+/// `k`-th distance searched for every tied point.
+pub fn k_nearest_to(
     tree: &ImmutableKdTree<f64, 3>,
     points: &[Vector3<f64>],
     query: &Vector3<f64>,
     k: usize,
 ) -> Vec<(f64, usize)> {
     let q: [f64; 3] = (*query).into();
-    let count = NonZeroUsize::new(k).expect("k ≥ 1");
-    let radius2 = tree
+    let count = NonZeroUsize::new(k + 1).expect("k + 1 > 0");
+    let mut found: Vec<(f64, usize)> = tree
         .query(&q)
         .nearest_n::<SquaredEuclidean<f64>>(count)
         .execute()
         .iter()
-        .map(|r| r.distance)
-        .fold(0.0, f64::max);
-    let mut found = ball_around(tree, points, query, radius2);
+        .map(|r| r.item as usize)
+        .map(|j| ((points[j] - query).norm_squared(), j))
+        .collect();
+    found.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    if found.len() > k && found[k - 1].0 >= found[k].0 * (1.0 - 2e-9) {
+        found = ball_around(tree, points, query, found[k].0);
+    }
     found.truncate(k);
     found
 }

@@ -24,6 +24,7 @@
 //!   2×-finer ground-truth cloud onto the coarse one; [`add_noise`] adds
 //!   seeded Gaussian noise (σ = [`OBSERVATION_NOISE`]).
 
+use geom_common::neighborhood::k_nearest_to;
 use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64;
@@ -33,7 +34,7 @@ use crate::airstream::AirStream;
 use crate::data::{DataError, DataResult, random_split};
 use crate::material::LameField;
 use crate::object::{ElasticObject, ObjectOptions};
-use crate::warp::{build_tree, nearest_sorted};
+use crate::warp::build_tree;
 
 /// Bar length along x, m.
 pub const LENGTH: f64 = 0.2;
@@ -305,7 +306,7 @@ pub fn nearest_points(from: &[Vector3<f64>], to: &[Vector3<f64>]) -> DataResult<
     let tree = build_tree("from", from)?;
     Ok(to
         .par_iter()
-        .map(|p| nearest_sorted(&tree, from, p, 1)[0].1)
+        .map(|p| k_nearest_to(&tree, from, p, 1)[0].1)
         .collect())
 }
 

@@ -22,9 +22,8 @@
 //! the weights sum to one), and the warp of an undeformed cloud is the
 //! identity.
 
-use std::num::NonZeroUsize;
-
-use kiddo::{ImmutableKdTree, SquaredEuclidean};
+use geom_common::neighborhood::k_nearest_to;
+use kiddo::ImmutableKdTree;
 use nalgebra::Vector3;
 use rayon::prelude::*;
 
@@ -99,7 +98,10 @@ impl Warp {
 
     /// pᶜ of eq. 4.14 for a deformed-space sample `p`.
     pub fn warp(&self, p: &Vector3<f64>) -> Vector3<f64> {
-        let nearest = nearest_sorted(&self.tree, &self.deformed, p, self.k);
+        let nearest: Vec<(f64, usize)> = k_nearest_to(&self.tree, &self.deformed, p, self.k)
+            .into_iter()
+            .map(|(d2, s)| (d2.sqrt(), s))
+            .collect();
         let (closest, s0) = nearest[0];
         if closest == 0.0 {
             return p + self.offsets[s0];
@@ -134,7 +136,7 @@ impl Warp {
     /// Distance from `p` to the nearest deformed point; the renderer sets
     /// the opacity to zero beyond a threshold of it (thesis §4.2.5).
     pub fn distance_to_cloud(&self, p: &Vector3<f64>) -> f64 {
-        nearest_sorted(&self.tree, &self.deformed, p, 1)[0].0
+        k_nearest_to(&self.tree, &self.deformed, p, 1)[0].0.sqrt()
     }
 
     /// [`Warp::warp`] of `p` if it lies within `max_distance` of the
@@ -142,46 +144,6 @@ impl Warp {
     pub fn warp_within(&self, p: &Vector3<f64>, max_distance: f64) -> Option<Vector3<f64>> {
         (self.distance_to_cloud(p) <= max_distance).then(|| self.warp(p))
     }
-}
-
-/// The `k ≥ 1` nearest of `points` (indexed by `tree`) to `p` as
-/// (distance, index), sorted by (distance, index), so that ties are broken
-/// by the smaller index whatever the tree's traversal order.
-pub(crate) fn nearest_sorted(
-    tree: &ImmutableKdTree<f64, 3>,
-    points: &[Vector3<f64>],
-    p: &Vector3<f64>,
-    k: usize,
-) -> Vec<(f64, usize)> {
-    let query: [f64; 3] = (*p).into();
-    let with_distances = |items: &mut dyn Iterator<Item = usize>| -> Vec<(f64, usize)> {
-        let mut found: Vec<(f64, usize)> = items.map(|s| ((p - points[s]).norm(), s)).collect();
-        found.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-        found
-    };
-    // The k + 1 nearest settle the k nearest unless the k-th and the
-    // (k + 1)-th are (nearly) tied; only then is the ball of the k-th
-    // distance searched for every tied point.
-    let count = NonZeroUsize::new(k + 1).expect("k + 1 > 0");
-    let candidates = tree
-        .query(&query)
-        .nearest_n::<SquaredEuclidean<f64>>(count)
-        .execute();
-    let mut found = with_distances(&mut candidates.iter().map(|r| r.item as usize));
-    if found.len() <= k || found[k - 1].0 < found[k].0 * (1.0 - 1e-9) {
-        found.truncate(k);
-        return found;
-    }
-    let radius = found[k].0;
-    let search = radius * radius * (1.0 + 1e-8) + f64::MIN_POSITIVE;
-    let ball = tree
-        .query(&query)
-        .within::<SquaredEuclidean<f64>>(search)
-        .unsorted()
-        .execute();
-    let mut found = with_distances(&mut ball.iter().map(|r| r.item as usize));
-    found.truncate(k);
-    found
 }
 
 /// A k-d tree of `points`; fails beyond kiddo's `u32` indices.
