@@ -409,7 +409,8 @@ pub struct Projection {
     /// Fast Projections iterations per step before the fallback; 0: every
     /// step is the fallback's true projection (augmented Lagrangian).
     pub max_iterations: usize,
-    /// Block-diagonal geometric-stiffness regularisation.
+    /// Geometric stiffness (Tournier et al. 2015) and the stationarity
+    /// residual in the projection's iterations after the first.
     #[serde(default)]
     pub geometric_stiffness: bool,
     /// Augmented-Lagrangian fallback when Fast Projections stalls.

@@ -236,6 +236,43 @@ impl ConstraintSet for IsometryConstraints {
         self.stencils.hessian_into(g, &h, hessian);
     }
 
+    /// The stress stiffness of the membrane stress `S = Σ_r λ_r ∂g_r/∂C`
+    /// (the multipliers' force on `F` is `2F S`) with its negative
+    /// eigenvalues dropped: `dF ↦ 2 dF S₊`, the term of `Σ λ ∇²g` with `S`
+    /// held fixed. The dropped term `2F dS` carries `λ_det` alone, which the
+    /// constraint force does not determine at the isometric state
+    /// (`∂g_det/∂C = adj(C) = I = ∂g_tr/∂C` there).
+    #[allow(non_snake_case)]
+    fn geometric_stiffness(
+        &self,
+        g: usize,
+        y: &[Vector3<f64>],
+        multipliers: &[f64],
+        stiffness: DMatrixViewMut<'_, f64>,
+    ) {
+        let F = self.deformation_gradient(g, y);
+        let C = F.tr_mul(&F);
+        let dg_dC = match self.form {
+            IsometryForm::TraceDeterminant => adjugate(&C),
+            IsometryForm::TraceDeviator => deviator(&C).1,
+        };
+        let stress = Matrix2::identity() * multipliers[0] + dg_dC * multipliers[1];
+        let eigen = stress.symmetric_eigen();
+        let stress = eigen.eigenvectors
+            * Matrix2::from_diagonal(&eigen.eigenvalues.map(|l| l.max(0.0)))
+            * eigen.eigenvectors.transpose();
+        // 2 dF S on column-major vec(F): entry (i + 3b, i + 3a) is 2 S_ab.
+        let mut h = SMatrix::<f64, 6, 6>::zeros();
+        for a in 0..2 {
+            for b in 0..2 {
+                for i in 0..3 {
+                    h[(i + 3 * b, i + 3 * a)] = 2.0 * stress[(a, b)];
+                }
+            }
+        }
+        self.stencils.hessian_into(g, &h, stiffness);
+    }
+
     fn violation(&self, g: usize, y: &[Vector3<f64>]) -> f64 {
         let [a, b] = self.principal_stretches(g, y);
         (a - 1.0).abs().max((b - 1.0).abs())

@@ -22,7 +22,7 @@ pub use coupling::CouplingConstraints;
 pub use edges::EdgeConstraints;
 pub use mls::{DEVIATOR_SMOOTHING, IsometryConstraints, IsometryForm};
 
-use nalgebra::{DMatrixViewMut, Vector3};
+use nalgebra::{DMatrix, DMatrixViewMut, SymmetricEigen, Vector3};
 
 /// A set of groups of constraints `g(y) = 0` on sample positions `y`.
 pub trait ConstraintSet: Sync {
@@ -43,6 +43,26 @@ pub trait ConstraintSet: Sync {
         multipliers: &[f64],
         hessian: DMatrixViewMut<'_, f64>,
     );
+    /// Writes the geometric stiffness of group `g` under multipliers `λ`
+    /// (local, `3n × 3n`, positive semidefinite) into `stiffness`: the part of
+    /// `Σ_r λ_r ∇²g_r` the projection keeps (Tournier et al. 2015). By
+    /// default it is `Σ_r λ_r ∇²g_r` with its negative eigenvalues dropped.
+    fn geometric_stiffness(
+        &self,
+        g: usize,
+        y: &[Vector3<f64>],
+        multipliers: &[f64],
+        mut stiffness: DMatrixViewMut<'_, f64>,
+    ) {
+        self.hessian(g, y, multipliers, stiffness.as_view_mut());
+        let eigen = SymmetricEigen::new(stiffness.clone_owned());
+        if eigen.eigenvalues.iter().all(|&l| l >= 0.0) {
+            return;
+        }
+        let clamped = eigen.eigenvalues.map(|l| l.max(0.0));
+        let u = &eigen.eigenvectors;
+        stiffness.copy_from(&(u * DMatrix::from_diagonal(&clamped) * u.transpose()));
+    }
     /// The violation of group `g` as a relative strain (dimensionless, 0 when
     /// the group's constraints hold).
     fn violation(&self, g: usize, y: &[Vector3<f64>]) -> f64;

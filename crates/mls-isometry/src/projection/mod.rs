@@ -4,21 +4,17 @@
 //!
 //! From the unconstrained step `x₀`, Fast Projections iterates
 //!
-//! `(Δt² J M̃⁻¹ Jᵀ) δλ = C(x_j)`, `x_{j+1} = x_j − Δt² M̃⁻¹ Jᵀ δλ`,
+//! `(Δt² J M⁻¹ Jᵀ) δλ = C(x_j)`, `x_{j+1} = x_j − Δt² M⁻¹ Jᵀ δλ`,
 //!
 //! until the largest violation (a relative strain) is below the tolerance.
-//! `M̃ = M` is the lumped mass matrix, or with geometric stiffness (Tournier
-//! et al. 2015) `M̃ = M + Δt² [Σ λ_r ∇²g_r]₊`, the Hessian of the projection's
-//! Lagrangian with the accumulated multipliers `λ = Σ δλ`. To keep the
-//! constraint-space matrix as sparse as `J M⁻¹ Jᵀ`, the geometric stiffness is
-//! restricted to its 3×3 diagonal blocks, whose negative eigenvalues are
-//! dropped, so `M̃` stays block diagonal and positive definite. This is an
-//! approximation of Tournier et al.'s regularisation, and it is off by
-//! default: Fast Projections does not solve the stationarity equation, so
-//! the metric `M̃` changes the projected point itself (and linear momentum
-//! is no longer conserved exactly); in the locking square it changed the
-//! motion by tens of percent (docs/isometry.md). Pinned samples have
-//! `M̃⁻¹ = 0`.
+//! With [`ProjectionOptions::geometric_stiffness`] every iteration after the
+//! first also keeps the constraints' geometric stiffness (Tournier et al.
+//! 2015) and the stationarity residual of the true projection: it is a
+//! Newton-type step towards the M-projection of `x₀` ([`geometric_stiffness`]).
+//! It is off by default: the accumulated multipliers it is built from are not
+//! determined by the constraint forces when the constraints are redundant,
+//! which both the MLS pair and per-edge constraints are (measured in
+//! docs/isometry.md). Pinned samples do not move.
 //!
 //! When the violation stops decreasing, or after `max_iterations`, the
 //! projection switches to a true projection `min ½‖x − x₀‖²_M s.t. C(x) = 0`
@@ -38,14 +34,17 @@
 //! chunks, so the result does not depend on the number of threads.
 
 mod augmented_lagrangian;
+mod geometric_stiffness;
+mod lagrangian;
 
 use geom_common::conjugate_gradient::{CgStart, ConjugateGradient, PreconditionedOperator};
 use geom_common::linear_solver::{ShiftOptions, ShiftWeights, SparseCholesky};
-use nalgebra::{DMatrix, Matrix3, SymmetricEigen, Vector3};
+use nalgebra::{Matrix3, Vector3};
 use rayon::prelude::*;
 
 use crate::constraints::ConstraintSet;
 use crate::error::{IsometryError, Result};
+use geometric_stiffness::StiffnessPoint;
 
 /// Consecutive Fast Projections iterations that do not decrease the
 /// violation after which it counts as stalled. (The first iteration may
@@ -64,9 +63,13 @@ pub struct ProjectionOptions {
     pub tolerance: f64,
     /// Fast Projections iterations before the fallback.
     pub max_iterations: usize,
-    /// Regularise with the block-diagonal geometric stiffness (default off:
-    /// see the module docs; it changes the metric of the projection and in
-    /// the locking-square runs of docs/isometry.md changed the motion).
+    /// Keep the geometric stiffness and the stationarity residual of the
+    /// projection in the iterations after the first (Tournier et al. 2015):
+    /// Newton-type steps towards the M-projection of `x₀`
+    /// ([`geometric_stiffness`]). Default off (Fast Projections as in the
+    /// thesis): built from Fast Projections' multipliers, which redundant
+    /// constraints leave undetermined, it made the locking square diverge
+    /// (docs/isometry.md).
     pub geometric_stiffness: bool,
     /// Fall back to the augmented Lagrangian when Fast Projections stalls
     /// (default on). Without it a stalled projection is returned as is,
@@ -152,6 +155,8 @@ pub struct ProjectionStats {
     /// Numeric factorisations of the constraint-space matrix in Fast
     /// Projections.
     pub factorisations: usize,
+    /// Numeric factorisations of `M + Δt² K̃` (geometric stiffness).
+    pub stiffness_factorisations: usize,
     /// Preconditioned conjugate-gradient iterations in Fast Projections,
     /// including those of attempts that failed and were followed by a
     /// factorisation.
@@ -214,8 +219,9 @@ pub struct Projector {
     /// The factor is of a matrix too far from the current one (or of the
     /// fallback's): refactor at the next solve.
     stale: bool,
-    /// The fallback's system for the current layout, built at its first use.
-    fallback: Option<augmented_lagrangian::FallbackSystem>,
+    /// The Lagrangian's Hessian system for the current layout (fallback and
+    /// geometric stiffness), built at its first use.
+    lagrangian: Option<lagrangian::LagrangianSystem>,
 }
 
 impl std::fmt::Debug for Projector {
@@ -570,53 +576,6 @@ impl Layout {
         });
     }
 
-    /// `M + Δt² [Σ λ ∇²g]₊` block by block, inverted; zero at pins.
-    fn regularised_inverse_mass(
-        &self,
-        sets: &[&dyn ConstraintSet],
-        y: &[Vector3<f64>],
-        masses: &[f64],
-        lambda: &[f64],
-        dt2: f64,
-        out: &mut [Matrix3<f64>],
-    ) {
-        let blocks: Vec<Matrix3<f64>> = (0..self.groups.len())
-            .into_par_iter()
-            .map_init(
-                || DMatrix::<f64>::zeros(0, 0),
-                |h, g| {
-                    let gr = self.groups[g];
-                    let n = self.group_nodes(g).len();
-                    if h.nrows() != 3 * n {
-                        *h = DMatrix::zeros(3 * n, 3 * n);
-                    }
-                    let mu = &lambda[self.row_base[g]..self.row_base[g + 1]];
-                    sets[gr.set].hessian(gr.group, y, mu, h.as_view_mut());
-                    (0..n)
-                        .map(|l| h.fixed_view::<3, 3>(3 * l, 3 * l).into_owned())
-                        .collect::<Vec<_>>()
-                },
-            )
-            .flatten()
-            .collect();
-        out.par_iter_mut().enumerate().for_each(|(a, minv)| {
-            if !self.free[a] {
-                *minv = Matrix3::zeros();
-                return;
-            }
-            let mut k = Matrix3::zeros();
-            for &(g, l) in &self.node_groups[self.node_group_off[a]..self.node_group_off[a + 1]] {
-                k += blocks[self.node_off[g] + l];
-            }
-            let mut eigen = SymmetricEigen::new((k + k.transpose()) * 0.5);
-            eigen
-                .eigenvalues
-                .iter_mut()
-                .for_each(|e| *e = 1.0 / (masses[a] + dt2 * e.max(0.0)));
-            *minv = eigen.recompose();
-        });
-    }
-
     /// `out = scale · J Minv Jᵀ v + shift ∘ v`, matrix-free (`u` is a
     /// per-sample workspace).
     #[allow(clippy::too_many_arguments)]
@@ -760,7 +719,7 @@ impl Projector {
         if !self.layout.as_ref().is_some_and(|l| l.matches(sets, free)) {
             self.layout = Some(Layout::new(sets, free)?);
             self.lambda.clear();
-            self.fallback = None;
+            self.lagrangian = None;
         }
         let mut layout = self.layout.take().expect("layout was just set");
         let result = f(self, &mut layout);
@@ -811,31 +770,30 @@ impl Projector {
         let mut increases = 0;
         while violation > options.tolerance && stats.iterations < options.max_iterations {
             layout.evaluate(sets, x, &mut self.values, &mut self.jacobian);
-            if options.geometric_stiffness {
-                // The multipliers accumulated in this projection so far.
-                let lambda = &lambda_step;
-                layout.regularised_inverse_mass(
-                    sets,
-                    x,
-                    masses,
-                    lambda,
-                    dt2,
-                    &mut self.inverse_mass,
-                );
-            } else {
-                plain_inverse_mass(masses, free, &mut self.inverse_mass);
-            }
+            plain_inverse_mass(masses, free, &mut self.inverse_mass);
             self.set_shift(layout, dt2, options);
             let mut dlambda = vec![0.0; num_rows];
-            let values = std::mem::take(&mut self.values);
-            let solved = self.solve(layout, dt2, &values, &mut dlambda, options, &mut stats);
-            self.values = values;
-            solved?;
-            let u = layout.transpose_mul(&self.jacobian, &dlambda, n);
-            let dx: Vec<Vector3<f64>> = (0..n)
-                .into_par_iter()
-                .map(|a| self.inverse_mass[a] * u[a] * -dt2)
-                .collect();
+            // With no multipliers yet the geometric stiffness vanishes and
+            // the step is the Fast Projections step.
+            let dx = if options.geometric_stiffness && lambda_step.iter().any(|&l| l != 0.0) {
+                let point = StiffnessPoint {
+                    x,
+                    x0: &x0,
+                    masses,
+                    lambda: &lambda_step,
+                };
+                self.stiff_step(layout, sets, &point, dt2, &mut dlambda, options, &mut stats)?
+            } else {
+                let values = std::mem::take(&mut self.values);
+                let solved = self.solve(layout, dt2, &values, &mut dlambda, options, &mut stats);
+                self.values = values;
+                solved?;
+                let u = layout.transpose_mul(&self.jacobian, &dlambda, n);
+                (0..n)
+                    .into_par_iter()
+                    .map(|a| self.inverse_mass[a] * u[a] * -dt2)
+                    .collect()
+            };
             // Step control: halve the step while that lowers the violation.
             let start = x.to_vec();
             let (mut t, mut v, mut w) = (1.0, f64::INFINITY, 0);
@@ -942,6 +900,20 @@ impl Projector {
                 return Ok(());
             }
         }
+        self.refactor(layout, dt2, stats)?;
+        x.copy_from_slice(b);
+        layout.cholesky.solve_in_place(x);
+        Ok(())
+    }
+
+    /// Assembles `Δt² J M⁻¹ Jᵀ + diag(shift)` at the current Jacobian and
+    /// factors it.
+    fn refactor(
+        &mut self,
+        layout: &mut Layout,
+        dt2: f64,
+        stats: &mut ProjectionStats,
+    ) -> Result<()> {
         layout.assemble(
             &self.jacobian,
             &self.inverse_mass,
@@ -955,12 +927,22 @@ impl Projector {
         layout.factor(&self.matrix)?;
         stats.factorisations += 1;
         self.stale = false;
-        x.copy_from_slice(b);
-        layout.cholesky.solve_in_place(x);
         Ok(())
     }
 
-    /// The diagonal compliance `ε diag(Δt² J M̃⁻¹ Jᵀ)` of
+    /// The Lagrangian's system for `layout`, built at its first use.
+    fn lagrangian_system(
+        &mut self,
+        layout: &Layout,
+        sets: &[&dyn ConstraintSet],
+    ) -> Result<&mut lagrangian::LagrangianSystem> {
+        if self.lagrangian.is_none() {
+            self.lagrangian = Some(lagrangian::LagrangianSystem::new(layout, sets)?);
+        }
+        Ok(self.lagrangian.as_mut().expect("the system was just built"))
+    }
+
+    /// The diagonal compliance `ε diag(Δt² J M⁻¹ Jᵀ)` of
     /// [`ProjectionOptions::regularisation`] into `shift`.
     fn set_shift(&mut self, layout: &Layout, dt2: f64, options: &ProjectionOptions) {
         self.shift.resize(layout.num_rows(), 0.0);
@@ -1089,13 +1071,7 @@ impl Projector {
         layout.row_diagonal(&self.jacobian, &self.inverse_mass, 1.0, &mut self.shift);
         let mean_diag = self.shift.iter().sum::<f64>() / num_rows.max(1) as f64;
         let rho = 1e3 / mean_diag.max(f64::MIN_POSITIVE);
-        if self.fallback.is_none() {
-            self.fallback = Some(augmented_lagrangian::FallbackSystem::new(layout, sets)?);
-        }
-        let system = self
-            .fallback
-            .as_mut()
-            .expect("the fallback system was just built");
+        let system = self.lagrangian_system(layout, sets)?;
         augmented_lagrangian::project(
             system,
             layout,

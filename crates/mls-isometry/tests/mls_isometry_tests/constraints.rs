@@ -230,3 +230,77 @@ fn isometric_cylinder_leaves_mls_constraints_at_second_order() {
     let rate = (coarse / fine).log2();
     assert!(rate > 1.6, "rate {rate}: {coarse:e} → {fine:e}");
 }
+
+/// The local `3n × 3n` matrix of `f` for group `g`.
+fn local(
+    set: &dyn ConstraintSet,
+    g: usize,
+    f: impl FnOnce(nalgebra::DMatrixViewMut<'_, f64>),
+) -> DMatrix<f64> {
+    let m = 3 * set.nodes(g).len();
+    let mut h = DMatrix::zeros(m, m);
+    f(h.as_view_mut());
+    h
+}
+
+/// Symmetric, positive semidefinite, and zero on rigid translations (1e-10
+/// relative).
+fn assert_psd_and_translation_free(k: &DMatrix<f64>) {
+    let scale = k.amax().max(f64::MIN_POSITIVE);
+    assert!((k - k.transpose()).amax() < 1e-12 * scale);
+    let smallest = k.clone().symmetric_eigen().eigenvalues.min();
+    assert!(smallest > -1e-10 * scale, "eigenvalue {smallest:e}");
+    for axis in 0..3 {
+        let t = DMatrix::from_fn(k.nrows(), 1, |i, _| if i % 3 == axis { 1.0 } else { 0.0 });
+        assert!((k * t).amax() < 1e-10 * scale);
+    }
+}
+
+#[test]
+fn geometric_stiffness_is_the_psd_part_the_constraint_forces_determine() {
+    let mesh = sheet(1.0, 6, 0.3, 4);
+    let (samples, c) = mls(&mesh, 2);
+    let y = perturbed(&onto_cylinder(samples.rest_positions(), 0.7), 0.02, 3);
+    let g = 17;
+    // λ_det = 0, λ_tr ≥ 0: S = λ_tr I and ∂²g_tr/∂F² = 2I, so the stress
+    // stiffness is the whole weighted Hessian (1e-12 relative); λ_tr < 0
+    // (compression) gives zero.
+    let exact = local(&c, g, |h| c.hessian(g, &y, &[3.0, 0.0], h));
+    let stiff = local(&c, g, |h| c.geometric_stiffness(g, &y, &[3.0, 0.0], h));
+    assert!(
+        (&stiff - &exact).amax() < 1e-12 * exact.amax(),
+        "{stiff} {exact}"
+    );
+    let compressed = local(&c, g, |h| c.geometric_stiffness(g, &y, &[-3.0, 0.0], h));
+    assert_eq!(compressed.amax(), 0.0);
+    // At an isometric state only λ_tr + λ_det is determined by the force
+    // (∂g_det/∂C = adj(C) = I = ∂g_tr/∂C), and the stiffness depends on
+    // nothing else: λ = (5, −2) gives the same matrix as (3, 0).
+    let iso = rigid(samples.rest_positions());
+    let split = local(&c, g, |h| c.geometric_stiffness(g, &iso, &[5.0, -2.0], h));
+    let sum = local(&c, g, |h| c.geometric_stiffness(g, &iso, &[3.0, 0.0], h));
+    assert!((&split - &sum).amax() < 1e-10 * sum.amax());
+    // The weighted Hessian itself does depend on the split there.
+    let h_split = local(&c, g, |h| c.hessian(g, &iso, &[5.0, -2.0], h));
+    let h_sum = local(&c, g, |h| c.hessian(g, &iso, &[3.0, 0.0], h));
+    assert!((&h_split - &h_sum).amax() > 1e-3 * h_sum.amax());
+    // Any multipliers, both forms: symmetric, PSD, translation free.
+    for form in [IsometryForm::TraceDeterminant, IsometryForm::TraceDeviator] {
+        let c = c.clone().with_form(form);
+        for (g, lambda) in [(0, [6.0, -2.0]), (17, [-1.0, 4.0]), (30, [0.5, 0.5])] {
+            let k = local(&c, g, |h| c.geometric_stiffness(g, &y, &lambda, h));
+            assert!(k.amax() > 0.0, "{form:?} {g}");
+            assert_psd_and_translation_free(&k);
+        }
+    }
+    // Edges: the default is Σ λ ∇²g with negative eigenvalues dropped, so
+    // the Hessian itself under tension and zero under compression.
+    let e = EdgeConstraints::from_mesh(&mesh).unwrap();
+    let y = perturbed(mesh.positions(), 0.05, 8);
+    let tension = local(&e, 7, |h| e.geometric_stiffness(7, &y, &[2.0], h));
+    let exact = local(&e, 7, |h| e.hessian(7, &y, &[2.0], h));
+    assert!((&tension - &exact).amax() < 1e-12 * exact.amax());
+    assert_psd_and_translation_free(&tension);
+    let compression = local(&e, 7, |h| e.geometric_stiffness(7, &y, &[-2.0], h));
+    assert!(compression.amax() < 1e-12 * exact.amax());
+}

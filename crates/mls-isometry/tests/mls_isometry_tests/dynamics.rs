@@ -18,18 +18,20 @@ fn momentum(x: &[Vector3<f64>], m: &[f64]) -> Vector3<f64> {
 fn one_projection_conserves_linear_momentum() {
     // No pins, no gravity: every constraint is translation invariant, so
     // Σ m Δx = −Δt² Σ_a (Jᵀδλ)_a = 0 (to round-off, 1e-12 relative), with or
-    // without the compliance shift.
+    // without the compliance shift, and with the geometric stiffness (whose
+    // steps keep Σ m (x − x₀) = 0 because it maps translations to zero).
     let mesh = sheet(1.0, 6, 0.3, 2);
     let (samples, c) = mls(&mesh, 1);
     let m = samples.masses();
     let start = perturbed(&onto_cylinder(samples.rest_positions(), 0.6), 0.01, 4);
     let total: f64 = m.iter().sum();
-    for regularisation in [0.0, 1e-6] {
+    for (regularisation, geometric_stiffness) in [(0.0, false), (1e-6, false), (0.0, true)] {
         let mut p = Projector::new();
         let options = ProjectionOptions {
-            tolerance: 1e-2,
+            tolerance: 1e-3,
             fallback: false,
             regularisation,
+            geometric_stiffness,
             ..Default::default()
         };
         // The second projection starts from the same state with the last
@@ -43,6 +45,7 @@ fn one_projection_conserves_linear_momentum() {
                 stats.iterations >= 1 && stats.violation < stats.initial_violation,
                 "{stats:?}"
             );
+            assert_eq!(stats.stiffness_factorisations > 0, geometric_stiffness);
             let moved: f64 = x
                 .iter()
                 .zip(&start)
@@ -55,6 +58,34 @@ fn one_projection_conserves_linear_momentum() {
             );
         }
     }
+}
+
+#[test]
+fn projections_with_geometric_stiffness_do_not_depend_on_the_thread_count() {
+    // The stiffness assembly, its factorisation and the conjugate gradients
+    // on J M̃⁻¹ Jᵀ: bitwise equal positions with one and with three threads.
+    let mesh = sheet(1.0, 8, 0.3, 2);
+    let (samples, c) = mls(&mesh, 1);
+    let m = samples.masses();
+    let start = perturbed(&onto_cylinder(samples.rest_positions(), 0.6), 0.01, 4);
+    let options = ProjectionOptions {
+        tolerance: 1e-3,
+        fallback: false,
+        geometric_stiffness: true,
+        ..Default::default()
+    };
+    let run = |threads: usize| {
+        geom_common::testing::with_threads(threads, || {
+            let mut x = start.clone();
+            let stats = Projector::new()
+                .project(&[&c], &mut x, m, &vec![true; m.len()], 1e-3, &options, 0)
+                .unwrap();
+            (x, stats.stiffness_factorisations)
+        })
+    };
+    let (one, factorisations) = run(1);
+    assert!(factorisations > 0);
+    assert_eq!(one, run(3).0);
 }
 
 #[test]
