@@ -1,7 +1,7 @@
 //! Geometric stiffness (Tournier et al. 2015) in the projection: each
-//! iteration is a Newton step on the optimality conditions of the true
-//! projection `min ½‖x − x₀‖²_M s.t. C(x) = 0` (thesis §3.4), with the
-//! constraints' second derivatives kept.
+//! iteration after the first is a Newton-type step on the optimality
+//! conditions of the true projection `min ½‖x − x₀‖²_M s.t. C(x) = 0`
+//! (thesis §3.4), with the constraints' geometric stiffness kept.
 //!
 //! With the multipliers scaled as in Fast Projections (`x = x₀ − Δt² M⁻¹ Jᵀλ`
 //! at the solution), the conditions are `r = M(x − x₀) + Δt² Jᵀλ = 0` and
@@ -10,26 +10,34 @@
 //! `[M̃, Δt² Jᵀ; J, 0] [δx; δλ] = −[r; C]`, `M̃ = M + Δt² K̃`,
 //!
 //! with `K̃` the constraints' geometric stiffness
-//! ([`ConstraintSet::geometric_stiffness`]): the part of `Σ λ ∇²C` that the
-//! constraint forces alone determine, positive semidefinite per group, so
-//! `M̃` stays positive definite (Tournier et al.'s condition). For the MLS
+//! ([`ConstraintSet::geometric_stiffness`]), positive semidefinite per group,
+//! so `M̃` stays positive definite (Tournier et al.'s condition). For the MLS
 //! pair it is the stress stiffness `dF ↦ 2 dF S₊` of the membrane stress `S`
-//! that the multipliers exert; the full `Σ λ ∇²C` is not usable there,
-//! because at the isometric state the two gradients of eq. 3.2 coincide and
-//! only the sum of the two multipliers is determined, while their Hessians
-//! differ. Eliminating `δx`,
+//! the multipliers exert.
 //!
+//! **Multipliers.** Both the MLS pair (degenerate at the isometric state)
+//! and per-edge constraints (about 3V edges for 3V − 6 degrees of freedom)
+//! are redundant, so `Jᵀ` has a (near) null space along which the
+//! multipliers accumulated by Fast Projections are arbitrary: the force
+//! `Jᵀλ` does not see them, `K̃` does (measured: 10⁵× too stiff, the
+//! locking square rose above its pins; docs/isometry.md). So each step
+//! starts from the multipliers that best explain the displacement so far,
+//! the regularised least-squares estimate
+//! `(A + ε diag(A)) λ = −J (x − x₀)`, `A = Δt² J M⁻¹ Jᵀ`, `ε` =
+//! [`ESTIMATE_REGULARISATION`] (a standard SQP multiplier estimate; `ε`
+//! damps the near-null directions).
+//!
+//! **Solve.** Eliminating `δx`,
 //! `(Δt² J M̃⁻¹ Jᵀ) δλ = C − J M̃⁻¹ r`, `δx = −M̃⁻¹ (r + Δt² Jᵀδλ)`.
+//! `M̃` has one block per constraint group; it is assembled on the
+//! fallback's pattern and factored once per iteration. `J M̃⁻¹ Jᵀ` is
+//! dense, so the constraint-space system is solved by conjugate gradients
+//! that apply `M̃⁻¹` with that factor, preconditioned by the factor of Fast
+//! Projections' `Δt² J M⁻¹ Jᵀ`.
 //!
-//! `M̃` has one block per constraint group; it is assembled and factored
-//! once per iteration. `J M̃⁻¹ Jᵀ` is dense, so the constraint-space system
-//! is solved by conjugate gradients that apply `M̃⁻¹` with that factor,
-//! preconditioned by the factor of Fast Projections' `Δt² J M⁻¹ Jᵀ`.
-//!
-//! With `K̃ = 0` and `r = 0` the step is the Fast Projections step. Unlike a
-//! change of the metric alone, the step leaves the solution where it is: a
-//! fixed point has `r = 0` and `C = 0`, the M-projection of `x₀`, the same
-//! point the fallback seeks; `K̃` changes only the path to it. `K̃` maps rigid
+//! With `K̃ = 0` and `r = 0` the step is the Fast Projections step. `r` pulls
+//! the iterates towards the M-projection of `x₀` (up to the estimate's
+//! regularisation), the point the fallback seeks. `K̃` maps rigid
 //! translations to zero (the constraints do not change under them), so
 //! `1ᵀM̃ = 1ᵀM` and every step keeps the total momentum `Σ m (x − x₀)` at
 //! zero.
@@ -41,7 +49,7 @@ use nalgebra::Vector3;
 use rayon::prelude::*;
 
 use super::lagrangian::{GroupPenalty, LagrangianSystem};
-use super::{Layout, ProjectionOptions, ProjectionStats, Projector};
+use super::{Layout, ProjectionOptions, ProjectionStats, Projector, factor_constraint_matrix};
 use crate::constraints::ConstraintSet;
 use crate::error::Result;
 
@@ -52,9 +60,12 @@ pub(super) struct StiffnessPoint<'a> {
     /// The unconstrained step.
     pub(super) x0: &'a [Vector3<f64>],
     pub(super) masses: &'a [f64],
-    /// Multipliers accumulated so far in this projection.
-    pub(super) lambda: &'a [f64],
 }
+
+/// Relative Tikhonov weight `ε` of the multiplier estimate. The locking
+/// square's motion hardly depends on it (free-edge drop 0.268–0.280 m for
+/// `ε` from 10⁻⁶ to 10⁻¹, both samplings; docs/isometry.md).
+const ESTIMATE_REGULARISATION: f64 = 1e-3;
 
 /// `u ← M̃⁻¹ u` per sample with the factor of `M̃` on `pattern` (pinned
 /// samples get zero).
@@ -123,12 +134,14 @@ impl Projector {
         layout: &mut Layout,
         sets: &[&dyn ConstraintSet],
         point: &StiffnessPoint<'_>,
+        lambda: &mut [f64],
         dt2: f64,
         dlambda: &mut [f64],
         options: &ProjectionOptions,
         stats: &mut ProjectionStats,
     ) -> Result<Vec<Vector3<f64>>> {
         let n = point.x.len();
+        self.estimate_multipliers(layout, point, dt2, lambda)?;
         let fresh = !options.reuse_factor || self.stale || !layout.cholesky.is_factored();
         if fresh {
             self.refactor(layout, dt2, stats)?;
@@ -148,7 +161,7 @@ impl Projector {
             dof_off,
             dofs,
             y: point.x.to_vec(),
-            mu: point.lambda.iter().map(|l| dt2 * l).collect(),
+            mu: lambda.iter().map(|l| dt2 * l).collect(),
             rho: 0.0,
             geometric: true,
         };
@@ -163,7 +176,7 @@ impl Projector {
         stats.stiffness_factorisations += 1;
 
         // r = M(x − x₀) + Δt² Jᵀλ on the free samples.
-        let mut residual = layout.transpose_mul(&self.jacobian, point.lambda, n);
+        let mut residual = layout.transpose_mul(&self.jacobian, lambda, n);
         residual.par_iter_mut().enumerate().for_each(|(a, r)| {
             *r = if layout.free[a] {
                 (point.x[a] - point.x0[a]) * point.masses[a] + *r * dt2
@@ -208,6 +221,39 @@ impl Projector {
             &mut reduced,
         );
         Ok(dx)
+    }
+
+    /// Replaces `lambda` by the multipliers that best explain the
+    /// displacement so far: `min ‖Δt² M⁻¹Jᵀλ + (x − x₀)‖²_M + ε ‖λ‖²_D`, i.e.
+    /// `(A + ε D) λ = −J (x − x₀)` with `A = Δt² J M⁻¹ Jᵀ`, `D = diag(A)`.
+    fn estimate_multipliers(
+        &mut self,
+        layout: &mut Layout,
+        point: &StiffnessPoint<'_>,
+        dt2: f64,
+        lambda: &mut [f64],
+    ) -> Result<()> {
+        let displacement: Vec<Vector3<f64>> =
+            point.x.iter().zip(point.x0).map(|(x, x0)| x - x0).collect();
+        layout.mul(&self.jacobian, &displacement, lambda);
+        lambda.iter_mut().for_each(|l| *l = -*l);
+        layout.assemble(
+            &self.jacobian,
+            &self.inverse_mass,
+            dt2,
+            0.0,
+            &mut self.matrix,
+        );
+        for &k in &layout.diagonal {
+            self.matrix[k] *= 1.0 + ESTIMATE_REGULARISATION;
+        }
+        if layout.estimate.is_none() {
+            layout.estimate = Some(SparseCholesky::new(layout.structure.as_ref())?);
+        }
+        let factor = layout.estimate.as_mut().expect("just built");
+        factor_constraint_matrix(factor, &self.matrix)?;
+        factor.solve_in_place(lambda);
+        Ok(())
     }
 
     /// Solves `(Δt² J M̃⁻¹ Jᵀ + diag(shift)) x = b` by preconditioned

@@ -11,10 +11,9 @@
 //! first also keeps the constraints' geometric stiffness (Tournier et al.
 //! 2015) and the stationarity residual of the true projection: it is a
 //! Newton-type step towards the M-projection of `x₀` ([`geometric_stiffness`]).
-//! It is off by default: the accumulated multipliers it is built from are not
-//! determined by the constraint forces when the constraints are redundant,
-//! which both the MLS pair and per-edge constraints are (measured in
-//! docs/isometry.md). Pinned samples do not move.
+//! It is off by default: in the measured scenes it moved the sheet as Fast
+//! Projections does but cost more per step and, at larger time steps, more
+//! iterations (docs/isometry.md). Pinned samples do not move.
 //!
 //! When the violation stops decreasing, or after `max_iterations`, the
 //! projection switches to a true projection `min ½‖x − x₀‖²_M s.t. C(x) = 0`
@@ -67,9 +66,8 @@ pub struct ProjectionOptions {
     /// projection in the iterations after the first (Tournier et al. 2015):
     /// Newton-type steps towards the M-projection of `x₀`
     /// ([`geometric_stiffness`]). Default off (Fast Projections as in the
-    /// thesis): built from Fast Projections' multipliers, which redundant
-    /// constraints leave undetermined, it made the locking square diverge
-    /// (docs/isometry.md).
+    /// thesis): in the locking square it gave the same motion at 1.3–2.5×
+    /// the cost per step (docs/isometry.md).
     pub geometric_stiffness: bool,
     /// Fall back to the augmented Lagrangian when Fast Projections stalls
     /// (default on). Without it a stalled projection is returned as is,
@@ -199,6 +197,11 @@ struct Layout {
     col_ptr: Vec<usize>,
     diagonal: Vec<usize>,
     cholesky: SparseCholesky,
+    /// The structure, for [`Layout::estimate`].
+    structure: faer::sparse::SymbolicSparseColMat<usize>,
+    /// Factor of the multiplier estimate's matrix (geometric stiffness),
+    /// analysed at its first use.
+    estimate: Option<SparseCholesky>,
     free: Vec<bool>,
 }
 
@@ -389,6 +392,8 @@ impl Layout {
             col_ptr,
             diagonal,
             cholesky,
+            structure,
+            estimate: None,
             free: free.to_vec(),
         })
     }
@@ -601,16 +606,7 @@ impl Layout {
     }
 
     fn factor(&mut self, matrix: &[f64]) -> Result<()> {
-        self.cholesky.factor_with_shift(
-            matrix,
-            ShiftWeights::AbsDiagonal,
-            &ShiftOptions {
-                initial: 1e-12,
-                growth: 100.0,
-                max_attempts: 8,
-            },
-        )?;
-        Ok(())
+        factor_constraint_matrix(&mut self.cholesky, matrix)
     }
 }
 
@@ -642,6 +638,22 @@ impl PreconditionedOperator for ProjectionOperator<'_> {
     fn precondition(&mut self, r: &mut [f64]) {
         self.layout.cholesky.solve_in_place(r);
     }
+}
+
+/// Factors a constraint-space matrix `J M⁻¹ Jᵀ` (+ diagonal), shifting it by
+/// a tiny multiple of its diagonal where it is singular (redundant
+/// constraints).
+fn factor_constraint_matrix(factor: &mut SparseCholesky, matrix: &[f64]) -> Result<()> {
+    factor.factor_with_shift(
+        matrix,
+        ShiftWeights::AbsDiagonal,
+        &ShiftOptions {
+            initial: 1e-12,
+            growth: 100.0,
+            max_attempts: 8,
+        },
+    )?;
+    Ok(())
 }
 
 fn plain_inverse_mass(masses: &[f64], free: &[bool], out: &mut [Matrix3<f64>]) {
@@ -776,13 +788,17 @@ impl Projector {
             // With no multipliers yet the geometric stiffness vanishes and
             // the step is the Fast Projections step.
             let dx = if options.geometric_stiffness && lambda_step.iter().any(|&l| l != 0.0) {
-                let point = StiffnessPoint {
-                    x,
-                    x0: &x0,
-                    masses,
-                    lambda: &lambda_step,
-                };
-                self.stiff_step(layout, sets, &point, dt2, &mut dlambda, options, &mut stats)?
+                let point = StiffnessPoint { x, x0: &x0, masses };
+                self.stiff_step(
+                    layout,
+                    sets,
+                    &point,
+                    &mut lambda_step,
+                    dt2,
+                    &mut dlambda,
+                    options,
+                    &mut stats,
+                )?
             } else {
                 let values = std::mem::take(&mut self.values);
                 let solved = self.solve(layout, dt2, &values, &mut dlambda, options, &mut stats);
