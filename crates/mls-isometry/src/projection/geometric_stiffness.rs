@@ -146,7 +146,10 @@ impl Projector {
         if fresh {
             self.refactor(layout, dt2, stats)?;
         }
-        self.lagrangian_system(layout, sets)?;
+        let system = self.lagrangian_system(layout, sets)?;
+        if system.cholesky.is_none() {
+            system.cholesky = Some(SparseCholesky::from_pattern(system.assembler.pattern())?);
+        }
         let LagrangianSystem {
             dof_off,
             dofs,
@@ -172,6 +175,7 @@ impl Projector {
         for (r, &d) in pattern.free_dofs().iter().enumerate() {
             values[pattern.diagonal_slots()[r]] += point.masses[d / 3];
         }
+        let cholesky = cholesky.as_mut().expect("analysed above");
         cholesky.factor(values)?;
         stats.stiffness_factorisations += 1;
 
@@ -215,7 +219,7 @@ impl Projector {
             .for_each(|(d, r)| *d = -(r + *d * dt2));
         apply_inverse(
             assembler.pattern(),
-            cholesky,
+            cholesky.as_mut().expect("factored above"),
             &mut dx,
             &mut full,
             &mut reduced,
@@ -277,7 +281,7 @@ impl Projector {
             layout,
             jacobian: &self.jacobian,
             pattern: assembler.pattern(),
-            factor: cholesky,
+            factor: cholesky.as_mut().expect("factored in stiff_step"),
             scale: dt2,
             shift: &self.shift,
             work: &mut self.cg_work,

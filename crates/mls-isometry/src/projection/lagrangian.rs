@@ -132,7 +132,9 @@ pub(super) struct LagrangianSystem {
     pub(super) dofs: Vec<usize>,
     pub(super) assembler: Assembler,
     pub(super) newton: Newton,
-    pub(super) cholesky: SparseCholesky,
+    /// Factor of `M + Δt² K̃`, analysed at the geometric stiffness's first
+    /// use (the fallback does not need it).
+    pub(super) cholesky: Option<SparseCholesky>,
     /// Values of the last assembled Hessian.
     pub(super) values: Vec<f64>,
 }
@@ -163,14 +165,13 @@ impl LagrangianSystem {
         };
         let pattern = HessianPattern::with_removed_dofs(&shape, 3 * n, &removed);
         let newton = Newton::new(&pattern)?;
-        let cholesky = SparseCholesky::from_pattern(&pattern)?;
         let values = pattern.new_values();
         Ok(Self {
             dof_off,
             dofs,
             assembler: Assembler::new(pattern),
             newton,
-            cholesky,
+            cholesky: None,
             values,
         })
     }
