@@ -33,6 +33,35 @@ fn locking_square_runs_and_holds_its_constraints() {
 }
 
 #[test]
+fn geometric_stiffness_runs_from_the_scene_and_is_reported() {
+    // `projection.geometric_stiffness = true`: the square runs its 100 steps
+    // within the tolerance, falls like the default run (the free edge more
+    // than 2 cm), and `result.solver` counts the factorisations of M + Δt² K̃
+    // (none without the option).
+    let dir = tempfile::tempdir().unwrap();
+    let report = run(dir.path(), &["projection.geometric_stiffness=true"]);
+    assert_eq!(report["status"], "completed", "{report}");
+    let solver = &report["result"]["solver"];
+    let analysis = &report["result"]["analysis"];
+    assert_eq!(solver["steps_done"], 100);
+    assert!(
+        solver["stiffness_factorisations"].as_u64().unwrap() > 0,
+        "{solver}"
+    );
+    assert!(
+        analysis["max_principal_strain"].as_f64().unwrap() <= 1e-2,
+        "{analysis}"
+    );
+    assert!(
+        analysis["last_row_midpoint_sag"].as_f64().unwrap() > 0.02,
+        "{analysis}"
+    );
+    let plain = tempfile::tempdir().unwrap();
+    let report = run(plain.path(), &[]);
+    assert_eq!(report["result"]["solver"]["stiffness_factorisations"], 0);
+}
+
+#[test]
 fn warp_weft_baseline_shears() {
     let dir = tempfile::tempdir().unwrap();
     let report = run(dir.path(), &["sheet.constraints=\"warp_weft\""]);

@@ -202,6 +202,8 @@ pub fn run(
     // Factorisations and conjugate-gradient iterations of the
     // constraint-space systems, positions and velocities together.
     let (mut factorisations, mut solver_iterations) = (0, 0);
+    // Factorisations of M + Δt² K̃ (geometric stiffness).
+    let mut stiffness_factorisations = 0;
     let mut interrupted = false;
     let progress = Progress::new(steps as u64);
     let mut max_step_violation: f64 = 0.0;
@@ -247,6 +249,7 @@ pub fn run(
         stalled += usize::from(!pr.converged);
         factorisations += pr.factorisations + stats.velocity.factorisations;
         solver_iterations += pr.solver_iterations + stats.velocity.solver_iterations;
+        stiffness_factorisations += pr.stiffness_factorisations;
         max_step_violation = max_step_violation.max(pr.violation);
         done = step + 1;
         if done % every == 0 {
@@ -379,6 +382,7 @@ pub fn run(
                 "stalled_steps": stalled,
                 "factorisations": factorisations,
                 "solver_iterations": solver_iterations,
+                "stiffness_factorisations": stiffness_factorisations,
                 "wall_time_per_step_seconds": seconds / done.max(1) as f64,
             },
             "relaxation": {

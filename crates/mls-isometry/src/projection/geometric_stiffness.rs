@@ -141,7 +141,7 @@ impl Projector {
         stats: &mut ProjectionStats,
     ) -> Result<Vec<Vector3<f64>>> {
         let n = point.x.len();
-        self.estimate_multipliers(layout, point, dt2, lambda)?;
+        self.estimate_multipliers(layout, point, dt2, lambda, stats)?;
         let fresh = !options.reuse_factor || self.stale || !layout.cholesky.is_factored();
         if fresh {
             self.refactor(layout, dt2, stats)?;
@@ -236,6 +236,7 @@ impl Projector {
         point: &StiffnessPoint<'_>,
         dt2: f64,
         lambda: &mut [f64],
+        stats: &mut ProjectionStats,
     ) -> Result<()> {
         let displacement: Vec<Vector3<f64>> =
             point.x.iter().zip(point.x0).map(|(x, x0)| x - x0).collect();
@@ -256,6 +257,7 @@ impl Projector {
         }
         let factor = layout.estimate.as_mut().expect("just built");
         factor_constraint_matrix(factor, &self.matrix)?;
+        stats.factorisations += 1;
         factor.solve_in_place(lambda);
         Ok(())
     }

@@ -151,7 +151,8 @@ pub struct ProjectionStats {
     /// Active obstacle contacts (filled by [`crate::Simulation::project`]).
     pub contacts: usize,
     /// Numeric factorisations of the constraint-space matrix in Fast
-    /// Projections.
+    /// Projections (with the geometric stiffness, also those of its
+    /// multiplier estimate).
     pub factorisations: usize,
     /// Numeric factorisations of `M + Δt² K̃` (geometric stiffness).
     pub stiffness_factorisations: usize,
