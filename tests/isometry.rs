@@ -294,18 +294,21 @@ fn skin_on_a_compressed_substrate_wrinkles_across_the_compression() {
         "wrinkle height {}",
         variance(&z).sqrt()
     );
-    // Each row (a line along x) spans 80 % of its rest extent (± 0.02: the
-    // couplings hold the averages of 1-ring patches, not the end samples
-    // themselves, which may wrinkle a little off them; measured 0.79–0.80)
-    // but keeps its
-    // rest length within 5 %: the compression went into wrinkles, not strain
-    // (a flat compressed row would measure 0.8; single edges may stretch
-    // more than the 1 % tolerance that holds for neighbourhood averages, and
-    // the row measured 1.030 on 13 Dec 2026).
+    // Each row (a line along x) spans 80 % of its rest extent (± 0.02) but
+    // keeps its rest length within 5 %: the compression went into wrinkles,
+    // not strain (a flat compressed row would measure 0.8; single edges may
+    // stretch more than the 1 % tolerance that holds for neighbourhood
+    // averages, and the row measured 1.030 on 13 Dec 2026). The extent is
+    // taken between the means of the two samples at each end: the couplings
+    // hold the averages of 1-ring patches, not the end samples, which wrinkle
+    // off them by round-off-dependent amounts (single end samples: 0.76–0.81
+    // over the 25 rows in two runs that differ only in round-off; two-sample
+    // ends: 0.792–0.814).
+    let ends = |row: &[[f64; 3]]| 0.5 * (row[n - 1][0] + row[n - 2][0] - row[0][0] - row[1][0]);
     for j in [6, 12, 18] {
         let row = &x[j * n..(j + 1) * n];
         let rest_row = &rest[j * n..(j + 1) * n];
-        let extent = (row[n - 1][0] - row[0][0]) / (rest_row[n - 1][0] - rest_row[0][0]);
+        let extent = ends(row) / ends(rest_row);
         assert!(
             (extent - 0.8).abs() < 0.02,
             "row {j}: extent ratio {extent}"

@@ -3,7 +3,11 @@
 //! [`SparseCholesky`] runs faer's symbolic analysis (AMD fill-reducing
 //! ordering, elimination tree, supernodal or simplicial structure) once per
 //! sparsity pattern and then refactors numerically for every new set of
-//! values, reusing the factor and workspace memory. The factorisation runs
+//! values, reusing the factor and workspace memory. The matrix is moved to
+//! the AMD order by a map of its entries computed with the analysis, so the
+//! numeric factorisation does not permute it again (faer would, each time:
+//! 5–9 % of a factorisation of the 2×2-block 2D matrices of the isometric
+//! sheets, measured). The factorisation runs
 //! sequentially: on the 2-core machines of this project faer's parallel
 //! numeric factorisation was measured slower than the sequential one, so
 //! parallelism is spent on assembly instead.
@@ -15,11 +19,13 @@
 
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::llt::factor::{LltError, LltRegularization};
+use faer::perm::PermRef;
 use faer::sparse::SymbolicSparseColMatRef;
 use faer::sparse::linalg::cholesky::{
-    CholeskySymbolicParams, LltRef, SymbolicCholesky, SymmetricOrdering,
+    CholeskySymbolicParams, LltRef, SymbolicCholesky, SymbolicCholeskyRaw, SymmetricOrdering,
     factorize_symbolic_cholesky,
 };
+use faer::sparse::utils::{permute_self_adjoint, permute_self_adjoint_scratch};
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMat};
 use faer::{Conj, MatMut, Par, Side};
 
@@ -37,10 +43,27 @@ use crate::error::{Error, Result};
 pub struct SparseCholesky {
     structure: SymbolicSparseColMat<usize>,
     diagonal: Vec<usize>,
+    /// The matrix permuted to the fill-reducing order, in the triangle that
+    /// faer's numeric factorisation reads (`factor_side`). Permuting once
+    /// here, instead of in every numeric factorisation, saves the
+    /// permutation faer would otherwise redo each time.
+    factor_structure: SymbolicSparseColMat<usize>,
+    factor_side: Side,
+    /// For each entry of `factor_structure`, the input entry it is.
+    source: Vec<usize>,
+    /// Values in the order of `factor_structure`.
+    permuted: Vec<f64>,
+    /// The fill-reducing order: row `i` of the permuted matrix is row
+    /// `perm_fwd[i]` of the input; `perm_inv` is its inverse.
+    perm_fwd: Vec<usize>,
+    perm_inv: Vec<usize>,
+    /// Symbolic analysis of the permuted matrix (identity order).
     symbolic: SymbolicCholesky<usize>,
     factor_values: Vec<f64>,
     factor_stack: MemBuffer,
     solve_stack: MemBuffer,
+    /// Right-hand side in the permuted order.
+    work: Vec<f64>,
     shifted: Vec<f64>,
     weights: Vec<f64>,
     factored: bool,
@@ -128,13 +151,32 @@ impl SparseCholesky {
                 }
             }
         }
+        let params = CholeskySymbolicParams::default;
+        let amd =
+            factorize_symbolic_cholesky(structure, Side::Lower, SymmetricOrdering::Amd, params())
+                .map_err(|e| Error::Symbolic(format!("{e:?}")))?;
+        let (perm_fwd, perm_inv) = match amd.perm() {
+            Some(perm) => {
+                let (fwd, inv) = perm.arrays();
+                (fwd.to_vec(), inv.to_vec())
+            }
+            None => ((0..n).collect(), (0..n).collect()),
+        };
+        // faer's symbolic analysis reads the upper triangle when it is given
+        // the identity order.
+        let (upper, _) = permuted(structure, &perm_fwd, &perm_inv, Side::Upper);
         let symbolic = factorize_symbolic_cholesky(
-            structure,
-            Side::Lower,
-            SymmetricOrdering::Amd,
-            CholeskySymbolicParams::default(),
+            upper.as_ref(),
+            Side::Upper,
+            SymmetricOrdering::Identity,
+            params(),
         )
         .map_err(|e| Error::Symbolic(format!("{e:?}")))?;
+        let factor_side = match symbolic.raw() {
+            SymbolicCholeskyRaw::Simplicial(_) => Side::Upper,
+            SymbolicCholeskyRaw::Supernodal(_) => Side::Lower,
+        };
+        let (factor_structure, source) = permuted(structure, &perm_fwd, &perm_inv, factor_side);
         let factor_stack = MemBuffer::new(
             symbolic.factorize_numeric_llt_scratch::<f64>(Par::Seq, Default::default()),
         );
@@ -143,10 +185,17 @@ impl SparseCholesky {
             SymbolicSparseColMat::new_checked(n, n, col_ptr.to_vec(), None, row_idx.to_vec());
         Ok(Self {
             factor_values: vec![0.0; symbolic.len_val()],
+            permuted: vec![0.0; source.len()],
+            work: vec![0.0; n],
             shifted: Vec::new(),
             weights: Vec::new(),
             structure,
             diagonal,
+            factor_structure,
+            factor_side,
+            source,
+            perm_fwd,
+            perm_inv,
             symbolic,
             factor_stack,
             solve_stack,
@@ -208,13 +257,7 @@ impl SparseCholesky {
             "values do not match the structure"
         );
         self.factored = false;
-        factor_numeric(
-            &self.symbolic,
-            self.structure.as_ref(),
-            values,
-            &mut self.factor_values,
-            &mut self.factor_stack,
-        )?;
+        self.factor_permuted(values)?;
         self.factored = true;
         Ok(())
     }
@@ -284,13 +327,10 @@ impl SparseCholesky {
             for (j, &k) in self.diagonal.iter().enumerate() {
                 self.shifted[k] = values[k] + tau * self.weights[j];
             }
-            match factor_numeric(
-                &self.symbolic,
-                self.structure.as_ref(),
-                &self.shifted,
-                &mut self.factor_values,
-                &mut self.factor_stack,
-            ) {
+            let shifted = std::mem::take(&mut self.shifted);
+            let result = self.factor_permuted(&shifted);
+            self.shifted = shifted;
+            match result {
                 Ok(()) => {
                     self.factored = true;
                     return Ok(ShiftOutcome {
@@ -325,27 +365,82 @@ impl SparseCholesky {
         );
         let n = self.dim();
         assert_eq!(rhs.len(), n, "right-hand side has the wrong length");
+        for (w, &f) in self.work.iter_mut().zip(&self.perm_fwd) {
+            *w = rhs[f];
+        }
         LltRef::new(&self.symbolic, &self.factor_values).solve_in_place_with_conj(
             Conj::No,
-            MatMut::from_column_major_slice_mut(rhs, n, 1),
+            MatMut::from_column_major_slice_mut(&mut self.work, n, 1),
             Par::Seq,
             MemStack::new(&mut self.solve_stack),
         );
+        for (r, &i) in rhs.iter_mut().zip(&self.perm_inv) {
+            *r = self.work[i];
+        }
     }
+
+    /// Numeric factorisation of the input values `values`, moved to the
+    /// permuted order first.
+    fn factor_permuted(&mut self, values: &[f64]) -> Result<()> {
+        for (p, &k) in self.permuted.iter_mut().zip(&self.source) {
+            *p = values[k];
+        }
+        factor_numeric(
+            &self.symbolic,
+            SparseColMatRef::new(self.factor_structure.as_ref(), &self.permuted),
+            self.factor_side,
+            &mut self.factor_values,
+            &mut self.factor_stack,
+        )
+    }
+}
+
+/// The structure of `P A Pᵀ` for the lower triangle of `structure` and the
+/// order `perm_fwd` (inverse `perm_inv`), stored as triangle `side` with
+/// sorted rows, and for each of its entries the input entry it comes from.
+fn permuted(
+    structure: SymbolicSparseColMatRef<'_, usize>,
+    perm_fwd: &[usize],
+    perm_inv: &[usize],
+    side: Side,
+) -> (SymbolicSparseColMat<usize>, Vec<usize>) {
+    let n = structure.nrows();
+    let nnz = structure.row_idx().len();
+    // The input entries' indices as values: faer moves them with the
+    // entries (exact in f64 far beyond any matrix here).
+    let slots: Vec<f64> = (0..nnz).map(|k| k as f64).collect();
+    let (mut values, mut col_ptr, mut row_idx) = (vec![0.0; nnz], vec![0; n + 1], vec![0; nnz]);
+    let mut stack = MemBuffer::new(permute_self_adjoint_scratch::<usize>(n));
+    permute_self_adjoint(
+        &mut values,
+        &mut col_ptr,
+        &mut row_idx,
+        SparseColMatRef::new(structure, &slots),
+        PermRef::new_checked(perm_fwd, perm_inv, n),
+        Side::Lower,
+        side,
+        MemStack::new(&mut stack),
+    );
+    let len = col_ptr[n];
+    row_idx.truncate(len);
+    let source = values[..len].iter().map(|&v| v as usize).collect();
+    (
+        SymbolicSparseColMat::new_checked(n, n, col_ptr, None, row_idx),
+        source,
+    )
 }
 
 fn factor_numeric(
     symbolic: &SymbolicCholesky<usize>,
-    structure: SymbolicSparseColMatRef<'_, usize>,
-    values: &[f64],
+    matrix: SparseColMatRef<'_, usize, f64>,
+    side: Side,
     factor_values: &mut [f64],
     stack: &mut MemBuffer,
 ) -> Result<()> {
-    let matrix = SparseColMatRef::new(structure, values);
     match symbolic.factorize_numeric_llt::<f64>(
         factor_values,
         matrix,
-        Side::Lower,
+        side,
         LltRegularization::default(),
         Par::Seq,
         MemStack::new(stack),

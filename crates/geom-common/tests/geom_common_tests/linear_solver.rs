@@ -166,3 +166,104 @@ fn missing_diagonal_is_a_symbolic_error() {
         Err(Error::Symbolic(_))
     ));
 }
+
+/// A symmetric matrix on the `m³` grid with the 27-point stencil (`m = 1`:
+/// a 1×1 matrix; a thin grid: a banded one), stored with **both** triangles
+/// (the upper one must be ignored), diagonally dominant with random entries.
+fn grid_matrix(m: usize, layers: usize, seed: u64) -> (SymbolicSparseColMat<usize>, Vec<f64>) {
+    let mut rng = Pcg64::seed_from_u64(seed);
+    let index = |x: usize, y: usize, z: usize| (z * m + y) * m + x;
+    let n = m * m * layers;
+    let mut entries = std::collections::BTreeMap::new();
+    for z in 0..layers {
+        for y in 0..m {
+            for x in 0..m {
+                let i = index(x, y, z);
+                for (dx, dy, dz) in stencil_offsets() {
+                    let (u, v, w) = (x as i64 + dx, y as i64 + dy, z as i64 + dz);
+                    if u < 0
+                        || v < 0
+                        || w < 0
+                        || u >= m as i64
+                        || v >= m as i64
+                        || w >= layers as i64
+                    {
+                        continue;
+                    }
+                    let j = index(u as usize, v as usize, w as usize);
+                    if j < i {
+                        let value = -1.0 + 0.2 * rng.random_range(-1.0..1.0);
+                        entries.insert((i, j), value);
+                        entries.insert((j, i), value);
+                    }
+                }
+                entries.insert((i, i), 30.0 + rng.random_range(0.0..1.0));
+            }
+        }
+    }
+    let mut col_ptr = vec![0; n + 1];
+    let mut row_idx = Vec::new();
+    let mut values = Vec::new();
+    for (&(i, j), &v) in &entries {
+        // BTreeMap order is by (i, j); store column i, row j.
+        col_ptr[i + 1] += 1;
+        row_idx.push(j);
+        values.push(v);
+    }
+    for c in 0..n {
+        col_ptr[c + 1] += col_ptr[c];
+    }
+    (
+        SymbolicSparseColMat::new_checked(n, n, col_ptr, None, row_idx),
+        values,
+    )
+}
+
+fn stencil_offsets() -> Vec<(i64, i64, i64)> {
+    let mut offsets = Vec::new();
+    for dz in -1..=1 {
+        for dy in -1..=1 {
+            for dx in -1..=1 {
+                if (dx, dy, dz) != (0, 0, 0) {
+                    offsets.push((dx, dy, dz));
+                }
+            }
+        }
+    }
+    offsets
+}
+
+#[test]
+fn factors_in_the_fill_reducing_order_on_thin_and_thick_grids() {
+    // The matrix is permuted to the AMD order once, at the symbolic analysis,
+    // and faer factors it in the simplicial (small, banded) or supernodal
+    // (3D grid) form: every case solves to a backward error near machine
+    // precision (1e-14), with the upper triangle of the storage ignored
+    // (its entries differ from the lower ones here: they are doubled).
+    for (m, layers) in [(1, 1), (2, 1), (30, 1), (12, 12)] {
+        let (structure, mut values) = grid_matrix(m, layers, 9);
+        let n = structure.nrows();
+        let mut dense = DMatrix::zeros(n, n);
+        for c in 0..n {
+            let range = structure.col_ptr()[c]..structure.col_ptr()[c + 1];
+            for k in range {
+                let r = structure.row_idx()[k];
+                if r >= c {
+                    dense[(r, c)] = values[k];
+                    dense[(c, r)] = values[k];
+                } else {
+                    values[k] *= 2.0;
+                }
+            }
+        }
+        let mut chol = SparseCholesky::new(structure.as_ref()).unwrap();
+        for round in 0..2 {
+            chol.factor(&values).unwrap();
+            let b = random_rhs(n, 10 + round);
+            let mut x = b.clone();
+            chol.solve_in_place(&mut x);
+            let error = backward_error(&dense, &x, &b);
+            assert!(error < 1e-14, "{m}×{m}×{layers}: {error:e}");
+        }
+    }
+}
