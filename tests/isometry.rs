@@ -11,25 +11,30 @@ fn run(out: &std::path::Path, sets: &[&str]) -> serde_json::Value {
 fn locking_square_runs_and_holds_its_constraints() {
     let dir = tempfile::tempdir().unwrap();
     let report = run(dir.path(), &[]);
-    assert_eq!(report["status"], "completed", "{report}");
+    assert_falls_within_tolerance(&report);
+    // Converged in ≤ 3 iterations per step on average.
     let solver = &report["result"]["solver"];
-    let analysis = &report["result"]["analysis"];
-    assert_eq!(solver["steps_done"], 100);
-    // Converged to the tolerance 0.01 in ≤ 3 iterations per step on average.
     assert!(
         solver["projection_iterations_mean"].as_f64().unwrap() <= 3.0,
         "{solver}"
     );
+    assert!(dir.path().join("final.obj").exists());
+}
+
+/// The square ran its 100 steps, holds the tolerance 0.01, and its free edge
+/// fell (0.1 s of gravity: about 5 cm for a free body; asserted > 2 cm).
+fn assert_falls_within_tolerance(report: &serde_json::Value) {
+    assert_eq!(report["status"], "completed", "{report}");
+    assert_eq!(report["result"]["solver"]["steps_done"], 100);
+    let analysis = &report["result"]["analysis"];
     assert!(
         analysis["max_principal_strain"].as_f64().unwrap() <= 1e-2,
         "{analysis}"
     );
-    // The free edge falls (0.1 s of gravity: about 5 cm for a free body).
     assert!(
         analysis["last_row_midpoint_sag"].as_f64().unwrap() > 0.02,
         "{analysis}"
     );
-    assert!(dir.path().join("final.obj").exists());
 }
 
 #[test]
@@ -40,21 +45,11 @@ fn geometric_stiffness_runs_from_the_scene_and_is_reported() {
     // (none without the option).
     let dir = tempfile::tempdir().unwrap();
     let report = run(dir.path(), &["projection.geometric_stiffness=true"]);
-    assert_eq!(report["status"], "completed", "{report}");
+    assert_falls_within_tolerance(&report);
     let solver = &report["result"]["solver"];
-    let analysis = &report["result"]["analysis"];
-    assert_eq!(solver["steps_done"], 100);
     assert!(
         solver["stiffness_factorisations"].as_u64().unwrap() > 0,
         "{solver}"
-    );
-    assert!(
-        analysis["max_principal_strain"].as_f64().unwrap() <= 1e-2,
-        "{analysis}"
-    );
-    assert!(
-        analysis["last_row_midpoint_sag"].as_f64().unwrap() > 0.02,
-        "{analysis}"
     );
     let plain = tempfile::tempdir().unwrap();
     let report = run(plain.path(), &[]);

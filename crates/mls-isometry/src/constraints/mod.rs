@@ -22,7 +22,7 @@ pub use coupling::CouplingConstraints;
 pub use edges::EdgeConstraints;
 pub use mls::{DEVIATOR_SMOOTHING, IsometryConstraints, IsometryForm};
 
-use nalgebra::{DMatrix, DMatrixViewMut, SymmetricEigen, Vector3};
+use nalgebra::{DMatrixViewMut, SymmetricEigen, Vector3};
 
 /// A set of groups of constraints `g(y) = 0` on sample positions `y`.
 pub trait ConstraintSet: Sync {
@@ -55,13 +55,12 @@ pub trait ConstraintSet: Sync {
         mut stiffness: DMatrixViewMut<'_, f64>,
     ) {
         self.hessian(g, y, multipliers, stiffness.as_view_mut());
-        let eigen = SymmetricEigen::new(stiffness.clone_owned());
+        let mut eigen = SymmetricEigen::new(stiffness.clone_owned());
         if eigen.eigenvalues.iter().all(|&l| l >= 0.0) {
             return;
         }
-        let clamped = eigen.eigenvalues.map(|l| l.max(0.0));
-        let u = &eigen.eigenvectors;
-        stiffness.copy_from(&(u * DMatrix::from_diagonal(&clamped) * u.transpose()));
+        eigen.eigenvalues.apply(|l| *l = l.max(0.0));
+        stiffness.copy_from(&eigen.recompose());
     }
     /// The violation of group `g` as a relative strain (dimensionless, 0 when
     /// the group's constraints hold).

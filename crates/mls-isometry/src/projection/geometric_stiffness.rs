@@ -43,13 +43,16 @@
 //! zero.
 
 use geom_common::assembly::{HessianPattern, PsdProjection};
-use geom_common::conjugate_gradient::{CgOutcome, CgStart, PreconditionedOperator};
+use geom_common::conjugate_gradient::{CgOutcome, PreconditionedOperator};
 use geom_common::linear_solver::SparseCholesky;
 use nalgebra::Vector3;
 use rayon::prelude::*;
 
 use super::lagrangian::{GroupPenalty, LagrangianSystem};
-use super::{Layout, ProjectionOptions, ProjectionStats, Projector, factor_constraint_matrix};
+use super::{
+    Layout, ProjectionOptions, ProjectionStats, Projector, factor_constraint_matrix,
+    preconditioned_solve,
+};
 use crate::constraints::ConstraintSet;
 use crate::error::Result;
 
@@ -290,15 +293,6 @@ impl Projector {
             full: Vec::new(),
             reduced: Vec::new(),
         };
-        let outcome = self.cg.solve(
-            &mut operator,
-            b,
-            x,
-            CgStart::Preconditioned,
-            options.solver_tolerance,
-            options.max_solver_iterations,
-        );
-        stats.solver_iterations += outcome.iterations;
-        outcome
+        preconditioned_solve(&mut self.cg, &mut operator, b, x, options, stats)
     }
 }

@@ -36,7 +36,9 @@ mod augmented_lagrangian;
 mod geometric_stiffness;
 mod lagrangian;
 
-use geom_common::conjugate_gradient::{CgStart, ConjugateGradient, PreconditionedOperator};
+use geom_common::conjugate_gradient::{
+    CgOutcome, CgStart, ConjugateGradient, PreconditionedOperator,
+};
 use geom_common::linear_solver::{ShiftOptions, ShiftWeights, SparseCholesky};
 use nalgebra::{Matrix3, Vector3};
 use rayon::prelude::*;
@@ -641,6 +643,28 @@ impl PreconditionedOperator for ProjectionOperator<'_> {
     }
 }
 
+/// Conjugate gradients on `operator` from its preconditioned start, to the
+/// options' tolerance and iteration cap, counted in `stats`.
+fn preconditioned_solve(
+    cg: &mut ConjugateGradient,
+    operator: &mut impl PreconditionedOperator,
+    b: &[f64],
+    x: &mut [f64],
+    options: &ProjectionOptions,
+    stats: &mut ProjectionStats,
+) -> CgOutcome {
+    let outcome = cg.solve(
+        operator,
+        b,
+        x,
+        CgStart::Preconditioned,
+        options.solver_tolerance,
+        options.max_solver_iterations,
+    );
+    stats.solver_iterations += outcome.iterations;
+    outcome
+}
+
 /// Factors a constraint-space matrix `J M⁻¹ Jᵀ` (+ diagonal), shifting it by
 /// a tiny multiple of its diagonal where it is singular (redundant
 /// constraints).
@@ -899,18 +923,10 @@ impl Projector {
                 shift: &self.shift,
                 work: &mut self.cg_work,
             };
-            let outcome = self.cg.solve(
-                &mut operator,
-                b,
-                x,
-                CgStart::Preconditioned,
-                options.solver_tolerance,
-                options.max_solver_iterations,
-            );
             // Near the isometric state `A` is nearly singular and its
             // near-null space moves with `J`: an old factor may start worse
             // than δλ = 0, and then the matrix is refactored.
-            stats.solver_iterations += outcome.iterations;
+            let outcome = preconditioned_solve(&mut self.cg, &mut operator, b, x, options, stats);
             if outcome.converged() {
                 // Slow convergence: the factor is getting old.
                 self.stale = 2 * outcome.iterations > options.max_solver_iterations;
