@@ -220,6 +220,49 @@ fn generate_then_learn_writes_the_field_and_a_falling_loss() {
 }
 
 #[test]
+fn the_optimizer_is_chosen_on_the_command_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = generate(dir.path());
+    // Three epochs of the main fit from the same start, per optimiser.
+    let final_loss = |optimizer: &str| {
+        let run = dir.path().join(optimizer);
+        dreb(&[
+            "veo",
+            "learn",
+            "--data",
+            path(&data),
+            "--epochs",
+            "3",
+            "--homogeneous-epochs",
+            "0",
+            "--young",
+            "4e4",
+            "--optimizer",
+            optimizer,
+            "--out",
+            path(&run),
+            "--record",
+            "none",
+        ])
+        .expect_code(0);
+        let report: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(run.join("report.json")).unwrap())
+                .unwrap();
+        let l = losses(&report["result"]["learning"]);
+        assert!(l.windows(2).all(|w| w[1] < w[0]), "{optimizer}: {l:?}");
+        *l.last().unwrap()
+    };
+    let adam = final_loss("adam");
+    let gauss_newton = final_loss("gauss-newton");
+    // Adam's steps are 0.05 in log space; Gauss–Newton's are the model's.
+    assert!(gauss_newton < adam, "{gauss_newton} vs Adam {adam}");
+    // An unknown optimiser is a usage error (clap's exit code 2).
+    let out = dreb(&["veo", "learn", "--data", path(&data), "--optimizer", "newton"]);
+    out.expect_code(2);
+    assert!(out.stderr.contains("'newton'"), "{}", out.stderr);
+}
+
+#[test]
 fn a_pressed_sphere_pushes_the_points_out() {
     let dir = tempfile::tempdir().unwrap();
     let data = generate(dir.path());

@@ -18,7 +18,8 @@ use veo_quasistatic::warp::Warp;
 use crate::experiments::veo::{self as experiment, field_file, read_cloud};
 use crate::recording::{Backend, Interrupt, RecordOptions};
 use crate::scene::veo::{
-    BarSpec, Gradient, GroupingSpec, Observations, Split, Task, VeoMaterial, VeoScene,
+    BarSpec, Gradient, GroupingSpec, Observations, OptimizerSpec, Split, Task, VeoMaterial,
+    VeoScene,
 };
 use crate::scene::{self, LoadedScene, Scene};
 
@@ -115,6 +116,9 @@ pub struct LearnArgs {
     /// Gradient method.
     #[arg(long, value_enum)]
     gradient: Option<Gradient>,
+    /// Optimiser of both fits.
+    #[arg(long, value_enum)]
+    optimizer: Option<OptimizerSpec>,
     /// Parameter grouping.
     #[arg(long, value_enum)]
     grouping: Option<GroupingSpec>,
@@ -310,6 +314,9 @@ fn learn(args: &LearnArgs) -> Result<ExitCode> {
     }
     if let Some(v) = args.gradient {
         l.gradient = v;
+    }
+    if let Some(v) = args.optimizer {
+        l.optimizer = v;
     }
     if let Some(v) = args.grouping {
         l.grouping = v;

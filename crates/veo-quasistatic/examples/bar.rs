@@ -5,7 +5,9 @@
 //!
 //! `cargo run --release -p veo-quasistatic --example bar -- SPACING_MM EPOCHS NOISE_MM [flags]`
 //! (defaults 5, 60, 0). Flags:
-//! - `--optimizer adam|lbfgs` (default adam) for both fits;
+//! - `--optimizer adam|lbfgs|gauss-newton` (default adam) for both fits;
+//! - `--products N`, `--forcing η`: Gauss–Newton's products per step and
+//!   forcing term (defaults 10 and 0.1);
 //! - `--split seeded|nozzle`: the seeded 30/10 split (seed 7, default) or
 //!   train on nozzle x < 140 mm and test on the rest;
 //! - `--fine`: observations from the bar at half the spacing (another
@@ -68,7 +70,23 @@ fn parse_args() -> Result<Args, Box<dyn std::error::Error>> {
                 args.optimizer = match value()?.as_str() {
                     "adam" => Optimizer::Adam,
                     "lbfgs" => Optimizer::lbfgs(),
+                    "gauss-newton" => Optimizer::gauss_newton(),
                     other => return Err(format!("unknown optimizer {other}").into()),
+                }
+            }
+            "--products" | "--forcing" => {
+                let Optimizer::GaussNewton {
+                    max_products,
+                    tolerance,
+                    ..
+                } = &mut args.optimizer
+                else {
+                    return Err(format!("{a} needs --optimizer gauss-newton first").into());
+                };
+                if a == "--products" {
+                    *max_products = value()?.parse()?;
+                } else {
+                    *tolerance = value()?.parse()?;
                 }
             }
             "--split" => {

@@ -805,13 +805,8 @@ impl Simulator {
     /// A new workspace: no factorisation, no Newton direction carried.
     pub(crate) fn new_workspace(&self) -> Result<Workspace> {
         let mut newton = Newton::new(&self.pattern)?;
-        if let Some(prolongation) = &self.prolongation {
-            newton.set_two_level(TwoLevel::new(
-                &self.pattern,
-                3,
-                prolongation,
-                TwoLevelOptions::default(),
-            )?);
+        if let Some(two_level) = self.new_two_level()? {
+            newton.set_two_level(two_level);
         }
         Ok(Workspace {
             assembler: Assembler::new(self.pattern.clone()),
@@ -820,6 +815,18 @@ impl Simulator {
             values: self.pattern.new_values(),
             x: vec![0.0; 3 * self.object.len()],
         })
+    }
+
+    /// A two-level preconditioner on the simulator's pattern, if Newton
+    /// uses one (module docs, "Large objects").
+    pub(crate) fn new_two_level(&self) -> Result<Option<TwoLevel>> {
+        self.prolongation
+            .as_ref()
+            .map(|prolongation| {
+                TwoLevel::new(&self.pattern, 3, prolongation, TwoLevelOptions::default())
+                    .map_err(VeoError::from)
+            })
+            .transpose()
     }
 
     pub(crate) fn return_workspace(&self, ws: Workspace) {

@@ -1,18 +1,10 @@
 //! Limited-memory BFGS steps with a backtracking Armijo line search
 //! (Nocedal & Wright, *Numerical Optimization*, 2nd ed., Alg. 7.4 and 7.5),
-//! the alternative to Adam in [`crate::learning`].
+//! an alternative to Adam in [`crate::learning`].
 
 use std::collections::VecDeque;
 
-/// Armijo constant c₁ of the sufficient-decrease test.
-const ARMIJO_C1: f64 = 1e-4;
-/// Step halvings tried before an iteration gives up.
-const MAX_HALVINGS: usize = 20;
-
-/// A trial point of the line search as the objective returns it: the point
-/// actually evaluated (after projection onto the bounds), the objective value,
-/// its gradient and whatever else the caller keeps with it.
-pub(crate) type Evaluated<X> = (Vec<f64>, (f64, Vec<f64>, X));
+use crate::line_search::{Evaluated, backtrack, cap_step};
 
 /// The correction pairs (s, y, 1/sᵀy) of the last `memory` iterations.
 #[derive(Debug)]
@@ -77,36 +69,18 @@ impl Lbfgs {
                 direction.iter_mut().for_each(|d| *d *= max_step / norm);
             }
         }
-        let norm = norm_inf(&direction);
-        if norm > max_step {
-            direction.iter_mut().for_each(|d| *d *= max_step / norm);
+        cap_step(&mut direction, max_step);
+        let accepted = backtrack(theta, value, gradient, &direction, &mut evaluate)?;
+        if let Some((point, (_, new_gradient, _))) = &accepted {
+            let s: Vec<f64> = point.iter().zip(theta).map(|(a, b)| a - b).collect();
+            let y: Vec<f64> = new_gradient
+                .iter()
+                .zip(gradient)
+                .map(|(a, b)| a - b)
+                .collect();
+            self.push(s, y);
         }
-        let mut alpha = 1.0;
-        let mut trial = vec![0.0; theta.len()];
-        for _ in 0..=MAX_HALVINGS {
-            for ((t, &x), &d) in trial.iter_mut().zip(theta).zip(&direction) {
-                *t = x + alpha * d;
-            }
-            if let Some((point, (new_value, new_gradient, extra))) = evaluate(&trial)? {
-                let s: Vec<f64> = point.iter().zip(theta).map(|(a, b)| a - b).collect();
-                // The step actually taken (bounds may have shortened it).
-                let slope = dot(gradient, &s);
-                if new_value.is_finite()
-                    && new_value < value
-                    && new_value <= value + ARMIJO_C1 * slope
-                {
-                    let y: Vec<f64> = new_gradient
-                        .iter()
-                        .zip(gradient)
-                        .map(|(a, b)| a - b)
-                        .collect();
-                    self.push(s, y);
-                    return Ok(Some((point, (new_value, new_gradient, extra))));
-                }
-            }
-            alpha *= 0.5;
-        }
-        Ok(None)
+        Ok(accepted)
     }
 
     /// Keeps the pair if it has positive curvature sᵀy (otherwise the

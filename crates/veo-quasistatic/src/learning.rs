@@ -4,7 +4,7 @@
 //! \|y_{t,i} - x^*_{t,i}\|^2$ (eq. 4.8) over the surface points, with
 //! $y_t$ the forward equilibrium; training minimises $\sum_{t\in T} L_t$
 //! (eq. 4.9), plus an optional smoothness term, with Adam (the thesis'
-//! optimiser, default) or L-BFGS ([`Optimizer`]) over
+//! optimiser, default), L-BFGS or Gauss–Newton ([`Optimizer`]) over
 //! $\theta = (\log\mu, \log\lambda)$ per parameter group.
 //!
 //! ## Gradients
@@ -46,15 +46,20 @@
 
 use std::ops::ControlFlow;
 use std::sync::Mutex;
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
 use geom_common::conjugate_gradient::{CgStart, CgStop, ConjugateGradient};
+use geom_common::linear_solver::SparseCholesky;
+use geom_common::two_level::TwoLevel;
 use nalgebra::{Matrix3, SVector, Vector3};
 use rayon::prelude::*;
 
 use crate::error::{Result, VeoError};
 use crate::forward::{HessianKind, Loads, ResolvedLoads, Simulator, Workspace, flatten, unflatten};
+use crate::gauss_newton;
 use crate::lbfgs::Lbfgs;
+use crate::line_search::{Evaluated, backtrack, cap_step};
 use crate::material::LameField;
 use crate::neo_hookean;
 
@@ -103,6 +108,23 @@ pub enum Optimizer {
         /// Largest change of any log parameter in one step.
         max_step: f64,
     },
+    /// Gauss–Newton on the least-squares loss, Hessian-free: the step solves
+    /// $G p = -\nabla L$ with $G = 2\sum_t J_t^\top J_t$ (plus the
+    /// smoothness term's Hessian) by conjugate gradients, each product
+    /// $Gv$ costing two linear solves per frame
+    /// ([`Learner::gauss_newton_product`]); then the same cap and
+    /// backtracking line search as L-BFGS. An "epoch" is one accepted step.
+    /// $G$ is the loss Hessian where the residuals vanish, so on data the
+    /// model can explain the steps converge almost quadratically.
+    GaussNewton {
+        /// Products with G (conjugate-gradient iterations) per step.
+        max_products: usize,
+        /// Forcing term: conjugate gradients stop at
+        /// ‖Gp + ∇L‖ ≤ `tolerance` ‖∇L‖ (in (0, 1)).
+        tolerance: f64,
+        /// Largest change of any log parameter in one step.
+        max_step: f64,
+    },
 }
 
 impl Optimizer {
@@ -110,6 +132,16 @@ impl Optimizer {
     pub fn lbfgs() -> Self {
         Self::Lbfgs {
             memory: 10,
+            max_step: 0.5,
+        }
+    }
+
+    /// Gauss–Newton with at most 10 products per step, forcing term 0.1
+    /// and steps of at most 0.5 in log space.
+    pub fn gauss_newton() -> Self {
+        Self::GaussNewton {
+            max_products: 10,
+            tolerance: 0.1,
             max_step: 0.5,
         }
     }
@@ -236,6 +268,22 @@ struct TrainingFrame<'a> {
     observation: Observation<'a>,
     loads: ResolvedLoads,
     warm: Mutex<Vec<Vector3<f64>>>,
+    /// The Hessian at `warm`, factored for the Gauss–Newton products.
+    linearisation: Mutex<Option<Linearisation>>,
+}
+
+/// A frame's Hessian prepared for solves, and the evaluation
+/// ([`Learner::evaluations`]) whose equilibrium it was built at.
+struct Linearisation {
+    evaluation: usize,
+    solver: FrameSolver,
+}
+
+/// How a frame's linear solves are done: as Newton's (module docs of
+/// [`crate::forward`], "Large objects").
+enum FrameSolver {
+    Factor(Box<SparseCholesky>),
+    TwoLevel(Box<TwoLevel>),
 }
 
 /// Evaluates the training loss and its gradient, and runs Adam.
@@ -246,6 +294,9 @@ pub struct Learner<'s> {
     /// (module docs).
     lanes: Vec<Mutex<Workspace>>,
     frames_per_lane: usize,
+    /// Loss evaluations so far: each moves the warm starts, and with them
+    /// the states the Gauss–Newton linearisations are valid at.
+    evaluations: AtomicUsize,
 }
 
 /// Number of Newton workspaces a [`Learner`] spreads its frames over (at
@@ -292,6 +343,7 @@ impl<'s> Learner<'s> {
                 observation: *obs,
                 loads: simulator.resolve_loads(&obs.loads, obs.frame)?,
                 warm: Mutex::new(simulator.object().rest_positions().to_vec()),
+                linearisation: Mutex::new(None),
             });
         }
         // As many lanes as runs of `frames_per_lane`, so none stays idle.
@@ -305,6 +357,7 @@ impl<'s> Learner<'s> {
             frames,
             lanes,
             frames_per_lane,
+            evaluations: AtomicUsize::new(0),
         })
     }
 
@@ -343,6 +396,7 @@ impl<'s> Learner<'s> {
         // checking.
         self.simulator
             .check_state(lame, 0, self.simulator.object().rest_positions())?;
+        self.evaluations.fetch_add(1, Ordering::Relaxed);
         let losses = self.map_frames(|ws, f| {
             let mut y = f.warm.lock().expect("warm start").clone();
             self.simulator
@@ -363,6 +417,7 @@ impl<'s> Learner<'s> {
     pub fn loss_gradient(&self, lame: &LameField, method: GradientMethod) -> Result<LossGradient> {
         self.simulator
             .check_state(lame, 0, self.simulator.object().rest_positions())?;
+        self.evaluations.fetch_add(1, Ordering::Relaxed);
         let results = self.map_frames(|ws, f| match method {
             GradientMethod::Adjoint => self.adjoint_frame(ws, lame, f),
             GradientMethod::Unrolled => self.unrolled_frame(ws, lame, f),
@@ -388,6 +443,108 @@ impl<'s> Learner<'s> {
             total.newton_iterations += r.iterations;
         }
         Ok(total)
+    }
+
+    /// The Gauss–Newton product $2\sum_t J_t^\top J_t\,v$ of the loss
+    /// with respect to per-point (μ, λ), for $v$ = (`d_mu`, `d_lambda`), at
+    /// the frames' current equilibria: those of the last
+    /// [`loss`](Self::loss) or [`loss_gradient`](Self::loss_gradient) call,
+    /// which must have been made with `lame` (the products of one step are
+    /// taken where its gradient was; solving again could only move the
+    /// states by the forward tolerance, and a solve that had stopped on its
+    /// step size can fail to restart). With
+    /// $J_t = S\,dy_t/d\theta = -S H_t^{-1} B_t$ (S: the surface points,
+    /// $H_t$ the exact Hessian, $B_t = \partial\nabla_y E/\partial(\mu,\lambda)$,
+    /// module docs) the product is $2\sum_t B_t^\top H_t^{-1} S H_t^{-1} B_t v$:
+    /// two solves per frame. Where the residuals vanish it is the loss
+    /// Hessian itself.
+    ///
+    /// # Errors
+    /// [`VeoError::FieldLength`] if `d_mu` or `d_lambda` is not one value
+    /// per point; as [`loss_gradient`](Self::loss_gradient).
+    pub fn gauss_newton_product(
+        &self,
+        lame: &LameField,
+        d_mu: &[f64],
+        d_lambda: &[f64],
+    ) -> Result<(Vec<f64>, Vec<f64>)> {
+        let n = self.simulator.object().len();
+        for (name, v) in [("d_mu", d_mu), ("d_lambda", d_lambda)] {
+            if v.len() != n {
+                return Err(VeoError::FieldLength {
+                    name,
+                    len: v.len(),
+                    expected: n,
+                });
+            }
+        }
+        self.simulator
+            .check_state(lame, 0, self.simulator.object().rest_positions())?;
+        let object = self.simulator.object();
+        let surface = object.surface();
+        let pattern = self.simulator.pattern();
+        let results = self.map_frames(|ws, f| {
+            let y = f.warm.lock().expect("warm start").clone();
+            let x = flatten(&y);
+            let mut cache = f.linearisation.lock().expect("linearisation");
+            let evaluation = self.evaluations.load(Ordering::Relaxed);
+            if !matches!(&*cache, Some(l) if l.evaluation == evaluation) {
+                let solver = match cache.take() {
+                    Some(l) => l.solver,
+                    None => self.new_frame_solver()?,
+                };
+                *cache = Some(Linearisation {
+                    evaluation,
+                    solver: self.linearise(ws, lame, f, &x, solver)?,
+                });
+            }
+            let solver = &mut cache.as_mut().expect("set above").solver;
+            let mut w = vec![0.0; pattern.num_free()];
+            let forces = parameter_forces(object, &y, d_mu, d_lambda);
+            pattern.gather_free(&flatten(&forces), &mut w);
+            // −dy = H⁻¹ B v, then the surface rows of it (Sᵀ S), then H⁻¹.
+            self.linearised_solve(ws, solver, lame, f, &x, &mut w)?;
+            let mut dy = self.scatter_positions(&w);
+            for (d, &s) in dy.iter_mut().zip(surface) {
+                if !s {
+                    *d = Vector3::zeros();
+                }
+            }
+            pattern.gather_free(&flatten(&dy), &mut w);
+            self.linearised_solve(ws, solver, lame, f, &x, &mut w)?;
+            Ok(mixed_contractions(
+                self.simulator,
+                &y,
+                &self.scatter_positions(&w),
+                None,
+            ))
+        });
+        let (mut g_mu, mut g_lambda) = (vec![0.0; n], vec![0.0; n]);
+        for r in results {
+            let (m, l) = r?;
+            for i in 0..n {
+                g_mu[i] += 2.0 * m[i];
+                g_lambda[i] += 2.0 * l[i];
+            }
+        }
+        Ok((g_mu, g_lambda))
+    }
+
+    /// [`gauss_newton_product`](Self::gauss_newton_product) in θ
+    /// (log parameters per group), plus the smoothness term's Hessian.
+    fn parameter_gauss_newton_product(
+        &self,
+        groups: &ParameterGroups,
+        lame: &LameField,
+        options: &LearningOptions,
+        v: &[f64],
+        out: &mut [f64],
+    ) -> Result<()> {
+        let (d_mu, d_lambda) = groups.spread(lame, v);
+        let (g_mu, g_lambda) = self.gauss_newton_product(lame, &d_mu, &d_lambda)?;
+        out.copy_from_slice(&groups.chain(lame, &g_mu, &g_lambda));
+        groups.add_smoothness_product(self.simulator, options.smoothness, v, out);
+        Ok(())
     }
 
     /// Minimises the loss from `initial` (thesis eq. 4.9) with
@@ -433,7 +590,7 @@ impl<'s> Learner<'s> {
         let evaluate = |theta: &[f64]| -> Result<(f64, Vec<f64>, LameField)> {
             let lame = groups.field(theta)?;
             let gradient = self.loss_gradient(&lame, options.gradient)?;
-            let mut d_theta = groups.chain(&lame, &gradient);
+            let mut d_theta = groups.chain(&lame, &gradient.d_mu, &gradient.d_lambda);
             let smooth =
                 groups.add_smoothness(self.simulator, &lame, options.smoothness, &mut d_theta);
             Ok((gradient.loss + smooth, d_theta, lame))
@@ -450,32 +607,50 @@ impl<'s> Learner<'s> {
         let mut rate = options.learning_rate;
         let mut lbfgs = match options.optimizer {
             Optimizer::Lbfgs { memory, .. } => Some(Lbfgs::new(memory)),
-            Optimizer::Adam => None,
+            _ => None,
+        };
+        // A line-search trial: clamped to the bounds, rejected (None) if a
+        // forward solve fails.
+        let trial = |t: &[f64]| -> Result<Option<Evaluated<LameField>>> {
+            let mut t = t.to_vec();
+            clamp(&mut t);
+            match evaluate(&t) {
+                Ok(v) => Ok(Some((t, v))),
+                Err(VeoError::ForwardFailed { .. }) => Ok(None),
+                Err(e) => Err(e),
+            }
         };
         while !stopped_early && epochs < options.epochs && loss > options.loss_tolerance {
-            match (&mut lbfgs, options.optimizer) {
+            let accepted = match (&mut lbfgs, options.optimizer) {
                 (Some(memory), Optimizer::Lbfgs { max_step, .. }) => {
-                    let Some(accepted) = memory.iterate(&theta, loss, &d_theta, max_step, |t| {
-                        let mut t = t.to_vec();
-                        clamp(&mut t);
-                        match evaluate(&t) {
-                            Ok(v) => Ok(Some((t, v))),
-                            Err(VeoError::ForwardFailed { .. }) => Ok(None),
-                            Err(e) => Err(e),
-                        }
-                    })?
-                    else {
-                        break;
-                    };
-                    (theta, (loss, d_theta, lame)) = accepted;
+                    memory.iterate(&theta, loss, &d_theta, max_step, trial)?
+                }
+                (
+                    _,
+                    Optimizer::GaussNewton {
+                        max_products,
+                        tolerance,
+                        max_step,
+                    },
+                ) => {
+                    let mut direction =
+                        gauss_newton::direction(&d_theta, tolerance, max_products, |v, out| {
+                            self.parameter_gauss_newton_product(&groups, &lame, options, v, out)
+                        })?;
+                    cap_step(&mut direction, max_step);
+                    backtrack(&theta, loss, &d_theta, &direction, trial)?
                 }
                 _ => {
                     adam.step(&mut theta, &d_theta, options, rate);
                     rate *= options.learning_rate_decay;
                     clamp(&mut theta);
-                    (loss, d_theta, lame) = evaluate(&theta)?;
+                    Some((theta.clone(), evaluate(&theta)?))
                 }
-            }
+            };
+            let Some(accepted) = accepted else {
+                break;
+            };
+            (theta, (loss, d_theta, lame)) = accepted;
             loss_history.push(loss);
             epochs += 1;
             stopped_early = observe(epochs, loss, &lame);
@@ -671,6 +846,90 @@ impl<'s> Learner<'s> {
         unreachable!("the loop returns on its second pass")
     }
 
+    fn new_frame_solver(&self) -> Result<FrameSolver> {
+        Ok(match self.simulator.new_two_level()? {
+            Some(two_level) => FrameSolver::TwoLevel(Box::new(two_level)),
+            None => FrameSolver::Factor(Box::new(SparseCholesky::from_pattern(
+                self.simulator.pattern(),
+            )?)),
+        })
+    }
+
+    /// Prepares `solver` for the exact Hessian at `x`, or the projected one
+    /// if the exact one is found not positive definite (as
+    /// [`adjoint_solve`](Self::adjoint_solve)).
+    fn linearise(
+        &self,
+        ws: &mut Workspace,
+        lame: &LameField,
+        f: &TrainingFrame<'_>,
+        x: &[f64],
+        mut solver: FrameSolver,
+    ) -> Result<FrameSolver> {
+        let floor = self.simulator.options().projection_floor;
+        for (kind, projected) in [
+            (HessianKind::Exact, false),
+            (HessianKind::Projected { floor }, true),
+        ] {
+            let energy = self.simulator.energy(lame, &f.loads, kind);
+            ws.assembler.hessian_into(
+                &energy,
+                x,
+                geom_common::assembly::PsdProjection::None,
+                &mut ws.values,
+            );
+            let prepared = match &mut solver {
+                FrameSolver::Factor(cholesky) => cholesky.factor(&ws.values),
+                FrameSolver::TwoLevel(two_level) => two_level.update(&ws.values),
+            };
+            match prepared {
+                Ok(()) => return Ok(solver),
+                Err(geom_common::Error::NotPositiveDefinite { .. }) if !projected => {}
+                Err(cause) => {
+                    return Err(VeoError::AdjointFailed {
+                        frame: f.observation.frame,
+                        cause,
+                    });
+                }
+            }
+        }
+        unreachable!("the loop returns on its second pass")
+    }
+
+    /// Overwrites `rhs` with $H^{-1}$`rhs` by a prepared `solver`; if its
+    /// conjugate gradients do not converge (an indefinite exact Hessian the
+    /// two-level update did not detect), by
+    /// [`adjoint_solve`](Self::adjoint_solve) instead.
+    fn linearised_solve(
+        &self,
+        ws: &mut Workspace,
+        solver: &mut FrameSolver,
+        lame: &LameField,
+        f: &TrainingFrame<'_>,
+        x: &[f64],
+        rhs: &mut [f64],
+    ) -> Result<()> {
+        match solver {
+            FrameSolver::Factor(cholesky) => cholesky.solve_in_place(rhs),
+            FrameSolver::TwoLevel(two_level) => {
+                let b = rhs.to_vec();
+                let outcome = ConjugateGradient::new().solve(
+                    two_level.as_mut(),
+                    &b,
+                    rhs,
+                    CgStart::Zero,
+                    ADJOINT_TOLERANCE,
+                    ADJOINT_MAX_ITERATIONS,
+                );
+                if !outcome.converged() {
+                    rhs.copy_from_slice(&b);
+                    self.adjoint_solve(ws, lame, &f.loads, f.observation.frame, x, rhs)?;
+                }
+            }
+        }
+        Ok(())
+    }
+
     fn scatter_positions(&self, free: &[f64]) -> Vec<Vector3<f64>> {
         let pattern = self.simulator.pattern();
         let mut full = vec![0.0; pattern.num_dofs()];
@@ -728,6 +987,35 @@ pub fn mixed_contractions(
         })
         .collect();
     per_point.into_iter().map(|[m, l]| (m, l)).unzip()
+}
+
+/// $B v = \partial\nabla_y E/\partial(\mu,\lambda)\,v$ for the per-point
+/// changes v = (`d_mu`, `d_lambda`) at positions `y`: the
+/// internal forces of the stress change $V_i\,(\partial P/\partial\mu\,
+/// d\mu_i + \partial P/\partial\lambda\,d\lambda_i)(F_i)$ of every
+/// neighbourhood, per point (the transpose of [`mixed_contractions`]).
+#[allow(non_snake_case)]
+fn parameter_forces(
+    object: &crate::object::ElasticObject,
+    y: &[Vector3<f64>],
+    d_mu: &[f64],
+    d_lambda: &[f64],
+) -> Vec<Vector3<f64>> {
+    let stencils = object.stencils();
+    let volumes = object.volumes();
+    let stresses: Vec<Matrix3<f64>> = (0..object.len())
+        .into_par_iter()
+        .map(|i| {
+            let F = stencils.deformation_gradient(i, y);
+            let [dp_mu, dp_lambda] = neo_hookean::stress_parameter_derivatives(&F);
+            (dp_mu * d_mu[i] + dp_lambda * d_lambda[i]) * volumes[i]
+        })
+        .collect();
+    let mut forces = vec![Vector3::zeros(); object.len()];
+    for (i, P) in stresses.iter().enumerate() {
+        stencils.add_gradient_to(i, P, &mut forces);
+    }
+    forces
 }
 
 struct FrameGradient {
@@ -791,14 +1079,44 @@ impl ParameterGroups {
         LameField::try_new(mu, lambda)
     }
 
-    /// dL/dθ_g = Σ_{i∈g} (μᵢ dL/dμᵢ, λᵢ dL/dλᵢ).
-    fn chain(&self, lame: &LameField, gradient: &LossGradient) -> Vec<f64> {
+    /// dL/dθ_g = Σ_{i∈g} (μᵢ dL/dμᵢ, λᵢ dL/dλᵢ), the transpose of
+    /// [`spread`](Self::spread).
+    fn chain(&self, lame: &LameField, d_mu: &[f64], d_lambda: &[f64]) -> Vec<f64> {
         let mut d = vec![0.0; 2 * self.count];
         for (i, &g) in self.of_point.iter().enumerate() {
-            d[2 * g] += lame.mu()[i] * gradient.d_mu[i];
-            d[2 * g + 1] += lame.lambda()[i] * gradient.d_lambda[i];
+            d[2 * g] += lame.mu()[i] * d_mu[i];
+            d[2 * g + 1] += lame.lambda()[i] * d_lambda[i];
         }
         d
+    }
+
+    /// The per-point changes (dμᵢ, dλᵢ) = (μᵢ v_{2g}, λᵢ v_{2g+1}) of a
+    /// change v of θ (g the group of point i).
+    fn spread(&self, lame: &LameField, v: &[f64]) -> (Vec<f64>, Vec<f64>) {
+        self.of_point
+            .iter()
+            .enumerate()
+            .map(|(i, &g)| (lame.mu()[i] * v[2 * g], lame.lambda()[i] * v[2 * g + 1]))
+            .unzip()
+    }
+
+    /// Adds the smoothness term's (constant) Hessian times v to `out`.
+    fn add_smoothness_product(&self, simulator: &Simulator, beta: f64, v: &[f64], out: &mut [f64]) {
+        if beta == 0.0 {
+            return;
+        }
+        let object = simulator.object();
+        for i in 0..object.len() {
+            let gi = self.of_point[i];
+            for &j in object.neighbours(i) {
+                let gj = self.of_point[j];
+                for c in 0..2 {
+                    let diff = v[2 * gi + c] - v[2 * gj + c];
+                    out[2 * gi + c] += 2.0 * beta * diff;
+                    out[2 * gj + c] -= 2.0 * beta * diff;
+                }
+            }
+        }
     }
 
     /// Adds the gradient of $\beta\sum_i\sum_{j\in\mathcal N_i}
@@ -917,6 +1235,28 @@ fn check_options(options: &LearningOptions) -> Result<()> {
                 name: "memory",
                 value: 0.0,
                 reason: "L-BFGS needs at least one correction pair",
+            });
+        }
+        positive("max_step", max_step)?;
+    }
+    if let Optimizer::GaussNewton {
+        max_products,
+        tolerance,
+        max_step,
+    } = options.optimizer
+    {
+        if max_products == 0 {
+            return Err(VeoError::InvalidParameter {
+                name: "max_products",
+                value: 0.0,
+                reason: "Gauss–Newton needs at least one product per step",
+            });
+        }
+        if !(tolerance > 0.0 && tolerance < 1.0) {
+            return Err(VeoError::InvalidParameter {
+                name: "tolerance",
+                value: tolerance,
+                reason: "the forcing term must lie in (0, 1)",
             });
         }
         positive("max_step", max_step)?;

@@ -554,6 +554,7 @@ fn learn(
         mu_bounds: l.mu_bounds,
         lambda_bounds: l.lambda_bounds,
         gradient,
+        optimizer: l.optimizer.optimizer(),
         ..LearningOptions::default()
     };
 

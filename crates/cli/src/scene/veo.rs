@@ -287,6 +287,10 @@ pub struct LearnSpec {
     /// `"adjoint"` or `"unrolled"` (thesis eq. 4.11).
     #[serde(default)]
     pub gradient: Gradient,
+    /// `"adam"` (the thesis' optimiser), `"lbfgs"` or `"gauss_newton"`,
+    /// for both fits.
+    #[serde(default)]
+    pub optimizer: OptimizerSpec,
     /// `"per_point"`, `"homogeneous"` or `"segments"` (one pair per value
     /// of the reference cloud's `segment` attribute).
     #[serde(default)]
@@ -340,6 +344,7 @@ impl Default for LearnSpec {
             learning_rate: default_learning_rate(),
             learning_rate_decay: default_learning_rate_decay(),
             gradient: Gradient::default(),
+            optimizer: OptimizerSpec::default(),
             grouping: GroupingSpec::default(),
             smoothness: 0.0,
             homogeneous_epochs: default_homogeneous_epochs(),
@@ -360,6 +365,32 @@ pub enum Gradient {
     Adjoint,
     /// Unrolled Newton iterates (thesis eq. 4.11).
     Unrolled,
+}
+
+/// `learn.optimizer`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize, Serialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum OptimizerSpec {
+    /// Adam with `learning_rate` and `learning_rate_decay`.
+    #[default]
+    Adam,
+    /// L-BFGS (10 pairs, steps ≤ 0.5 in log space); an epoch is one
+    /// iteration.
+    Lbfgs,
+    /// Gauss–Newton by truncated conjugate gradients (10 products a step,
+    /// forcing term 0.1, steps ≤ 0.5); an epoch is one step.
+    GaussNewton,
+}
+
+impl OptimizerSpec {
+    /// The learner's optimiser.
+    pub fn optimizer(self) -> veo_quasistatic::Optimizer {
+        match self {
+            Self::Adam => veo_quasistatic::Optimizer::Adam,
+            Self::Lbfgs => veo_quasistatic::Optimizer::lbfgs(),
+            Self::GaussNewton => veo_quasistatic::Optimizer::gauss_newton(),
+        }
+    }
 }
 
 /// `learn.grouping`.

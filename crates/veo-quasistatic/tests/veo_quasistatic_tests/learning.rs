@@ -269,7 +269,152 @@ fn lbfgs_recovers_a_two_material_field_in_few_iterations() {
 }
 
 #[test]
-fn lbfgs_options_are_validated() {
+fn gauss_newton_product_is_the_loss_hessian_where_the_residuals_vanish() {
+    // Tight solves, as for the adjoint check: the differences of gradients
+    // divide the forward error by 2h.
+    let options = veo_quasistatic::ForwardOptions {
+        relative_tolerance: 1e-13,
+        absolute_tolerance: 1e-15,
+        ..tight()
+    };
+    let sim = Simulator::try_new(clamped_block(6, 3, 3, 19), options).unwrap();
+    let n = sim.object().len();
+    let forces = frame_forces(&sim);
+    let truth = field(n, |i| (0.8 + 0.01 * i as f64, 1.2 - 0.004 * i as f64));
+    let observed = observe(&sim, &truth, &forces);
+    let learner = Learner::try_new(&sim, &observations(&forces, &observed)).unwrap();
+    let d = random_direction(2 * n, 5, None);
+    let (d_mu, d_lambda): (Vec<f64>, Vec<f64>) = (0..n).map(|i| (d[2 * i], d[2 * i + 1])).unzip();
+    // At the truth every residual is zero, so 2 Σ JᵀJ is the whole Hessian.
+    learner
+        .loss_gradient(&truth, GradientMethod::Adjoint)
+        .unwrap();
+    let (g_mu, g_lambda) = learner
+        .gauss_newton_product(&truth, &d_mu, &d_lambda)
+        .unwrap();
+    let gradient_at = |s: f64| {
+        let shifted = field(n, |i| {
+            (
+                truth.mu()[i] + s * d_mu[i],
+                truth.lambda()[i] + s * d_lambda[i],
+            )
+        });
+        let g = learner
+            .loss_gradient(&shifted, GradientMethod::Adjoint)
+            .unwrap();
+        [g.d_mu, g.d_lambda].concat()
+    };
+    let h = 1e-4;
+    let (plus, minus) = (gradient_at(h), gradient_at(-h));
+    let fd: Vec<f64> = plus
+        .iter()
+        .zip(&minus)
+        .map(|(p, m)| (p - m) / (2.0 * h))
+        .collect();
+    let analytic = [g_mu, g_lambda].concat();
+    let norm = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+    let diff: Vec<f64> = fd.iter().zip(&analytic).map(|(a, b)| a - b).collect();
+    assert!(norm(&analytic) > 1e-6, "vacuous: {}", norm(&analytic));
+    // 1e-4 relative: the O(h²) difference error and the forward tolerance
+    // are far below it (2·10⁻⁷ measured).
+    assert!(
+        norm(&diff) < 1e-4 * norm(&analytic),
+        "relative {:e}",
+        norm(&diff) / norm(&analytic)
+    );
+}
+
+#[test]
+fn gauss_newton_product_is_symmetric_and_positive_semidefinite() {
+    let sim = Simulator::try_new(clamped_block(6, 3, 3, 20), tight()).unwrap();
+    let n = sim.object().len();
+    let forces = frame_forces(&sim);
+    let truth = field(n, |i| (if i < n / 2 { 1.0 } else { 0.5 }, 1.0));
+    let observed = observe(&sim, &truth, &forces);
+    let learner = Learner::try_new(&sim, &observations(&forces, &observed)).unwrap();
+    // Away from the truth: the residuals do not vanish, the loss Hessian is
+    // not 2 Σ JᵀJ, but the product still is a Gram matrix.
+    let lame = field(n, |_| (0.8, 0.9));
+    learner
+        .loss_gradient(&lame, GradientMethod::Adjoint)
+        .unwrap();
+    let split =
+        |d: Vec<f64>| -> (Vec<f64>, Vec<f64>) { (0..n).map(|i| (d[2 * i], d[2 * i + 1])).unzip() };
+    let (u_mu, u_lambda) = split(random_direction(2 * n, 6, None));
+    let (v_mu, v_lambda) = split(random_direction(2 * n, 7, None));
+    let (gu_mu, gu_lambda) = learner
+        .gauss_newton_product(&lame, &u_mu, &u_lambda)
+        .unwrap();
+    let (gv_mu, gv_lambda) = learner
+        .gauss_newton_product(&lame, &v_mu, &v_lambda)
+        .unwrap();
+    let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
+    let u_gv = dot(&u_mu, &gv_mu) + dot(&u_lambda, &gv_lambda);
+    let v_gu = dot(&v_mu, &gu_mu) + dot(&v_lambda, &gu_lambda);
+    let u_gu = dot(&u_mu, &gu_mu) + dot(&u_lambda, &gu_lambda);
+    let v_gv = dot(&v_mu, &gv_mu) + dot(&v_lambda, &gv_lambda);
+    assert!(u_gu > 0.0 && v_gv > 0.0, "{u_gu} {v_gv}");
+    // Symmetric to the accuracy of the solves (direct factorisations here).
+    assert!(
+        (u_gv - v_gu).abs() < 1e-10 * (u_gu * v_gv).sqrt(),
+        "{u_gv} vs {v_gu}"
+    );
+    match learner.gauss_newton_product(&lame, &u_mu[1..], &u_lambda) {
+        Err(veo_quasistatic::VeoError::FieldLength { name, .. }) => assert_eq!(name, "d_mu"),
+        other => panic!("expected FieldLength, got {other:?}"),
+    }
+}
+
+#[test]
+fn gauss_newton_recovers_a_two_material_field_in_fewer_iterations_than_lbfgs() {
+    // The problem of the L-BFGS test above (different ν per group, start
+    // away from both), which L-BFGS solves in 34 iterations.
+    let sim = Simulator::try_new(clamped_block(8, 3, 3, 13), tight()).unwrap();
+    let n = sim.object().len();
+    let rest = sim.object().rest_positions();
+    let labels: Vec<usize> = rest.iter().map(|p| usize::from(p.x > 3.5)).collect();
+    let truth_of = |label: usize| {
+        let p = if label == 0 {
+            veo_quasistatic::LameParameters::from_young_poisson(2.6, 0.3).unwrap()
+        } else {
+            veo_quasistatic::LameParameters::from_young_poisson(0.8, 0.4).unwrap()
+        };
+        (p.mu, p.lambda)
+    };
+    let truth = field(n, |i| truth_of(labels[i]));
+    let forces = frame_forces(&sim);
+    let observed = observe(&sim, &truth, &forces);
+    let learner = Learner::try_new(&sim, &observations(&forces, &observed)).unwrap();
+    let start = veo_quasistatic::LameParameters::from_young_poisson(1.3, 0.25).unwrap();
+    let options = LearningOptions {
+        epochs: 60,
+        grouping: Grouping::Labels(labels.clone()),
+        loss_tolerance: 1e-14,
+        optimizer: veo_quasistatic::Optimizer::gauss_newton(),
+        ..LearningOptions::default()
+    };
+    let report = learner
+        .learn(&field(n, |_| (start.mu, start.lambda)), &options)
+        .unwrap();
+    let first = report.loss_history[0];
+    let last = *report.loss_history.last().unwrap();
+    assert!(last < 1e-8 * first, "loss {first} -> {last}");
+    // 11 iterations when written.
+    assert!(report.epochs < 15, "{} iterations", report.epochs);
+    assert!(report.loss_history.windows(2).all(|w| w[1] < w[0]));
+    for i in [0, n - 1] {
+        let (mu, lambda) = truth_of(labels[i]);
+        let got = report.lame.get(i);
+        assert!((got.mu - mu).abs() < 1e-3 * mu, "μ at {i}: {got:?}");
+        assert!(
+            (got.lambda - lambda).abs() < 1e-2 * lambda,
+            "λ at {i}: {got:?}"
+        );
+    }
+}
+
+#[test]
+fn optimizer_options_are_validated() {
     let sim = Simulator::try_new(clamped_block(4, 3, 3, 15), tight()).unwrap();
     let n = sim.object().len();
     let forces = frame_forces(&sim);
@@ -287,6 +432,30 @@ fn lbfgs_options_are_validated() {
             veo_quasistatic::Optimizer::Lbfgs {
                 memory: 5,
                 max_step: f64::NAN,
+            },
+            "max_step",
+        ),
+        (
+            veo_quasistatic::Optimizer::GaussNewton {
+                max_products: 0,
+                tolerance: 0.1,
+                max_step: 0.5,
+            },
+            "max_products",
+        ),
+        (
+            veo_quasistatic::Optimizer::GaussNewton {
+                max_products: 10,
+                tolerance: 1.0,
+                max_step: 0.5,
+            },
+            "tolerance",
+        ),
+        (
+            veo_quasistatic::Optimizer::GaussNewton {
+                max_products: 10,
+                tolerance: 0.1,
+                max_step: -1.0,
             },
             "max_step",
         ),
@@ -422,7 +591,7 @@ fn epoch_observer_stops_the_run_after_k_epochs() {
 }
 
 #[test]
-fn learning_passes_with_factor_reuse_do_not_depend_on_the_thread_count() {
+fn learning_passes_and_gauss_newton_products_do_not_depend_on_the_thread_count() {
     // Large enough that Newton reuses its factor (checked below), and more
     // frames than workspace lanes, so that lanes carry factors and first
     // directions from frame to frame as well as from pass to pass.
@@ -457,6 +626,13 @@ fn learning_passes_with_factor_reuse_do_not_depend_on_the_thread_count() {
                     .unwrap();
                 out.push(g.loss);
                 out.extend(g.d_mu.iter().chain(&g.d_lambda));
+                // Twice: the second product reuses the frames' factors.
+                for _ in 0..2 {
+                    let (p_mu, p_lambda) = learner
+                        .gauss_newton_product(&lame, &g.d_mu, &g.d_lambda)
+                        .unwrap();
+                    out.extend(p_mu.iter().chain(&p_lambda));
+                }
                 out.push(learner.loss(&lame).unwrap());
             }
             out

@@ -80,7 +80,7 @@ fn two_level_solves_do_not_depend_on_the_thread_count() {
 }
 
 #[test]
-fn adjoint_gradients_with_the_two_level_solver_match_the_direct_ones() {
+fn adjoint_gradients_and_gauss_newton_products_with_the_two_level_solver_match_the_direct_ones() {
     let direct = block_simulator(ForwardSolver::Direct);
     let two_level = block_simulator(ForwardSolver::TwoLevel);
     let n = direct.object().len();
@@ -104,13 +104,18 @@ fn adjoint_gradients_with_the_two_level_solver_match_the_direct_ones() {
         .collect();
     let observations = observations(&forces, &observed);
     let lame = direct.object().lame().clone();
+    // The gradient, and the Gauss–Newton product along it.
     let gradient = |sim: &Simulator| {
-        Learner::try_new(sim, &observations)
-            .unwrap()
+        let learner = Learner::try_new(sim, &observations).unwrap();
+        let g = learner
             .loss_gradient(&lame, GradientMethod::Adjoint)
-            .unwrap()
+            .unwrap();
+        let product = learner
+            .gauss_newton_product(&lame, &g.d_mu, &g.d_lambda)
+            .unwrap();
+        (g, [product.0, product.1].concat())
     };
-    let (g_direct, g_two) = (gradient(&direct), gradient(&two_level));
+    let ((g_direct, p_direct), (g_two, p_two)) = (gradient(&direct), gradient(&two_level));
     let norm = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
     let difference: Vec<f64> = g_direct
         .d_mu
@@ -129,6 +134,13 @@ fn adjoint_gradients_with_the_two_level_solver_match_the_direct_ones() {
         norm(&difference)
     );
     assert!((g_direct.loss - g_two.loss).abs() < 1e-9 * g_direct.loss);
+    let difference: Vec<f64> = p_direct.iter().zip(&p_two).map(|(a, b)| a - b).collect();
+    assert!(
+        norm(&difference) < 1e-6 * norm(&p_direct),
+        "products differ by {} against {}",
+        norm(&difference),
+        norm(&p_direct)
+    );
 }
 
 #[test]
