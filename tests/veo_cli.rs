@@ -257,7 +257,14 @@ fn the_optimizer_is_chosen_on_the_command_line() {
     // Adam's steps are 0.05 in log space; Gauss–Newton's are the model's.
     assert!(gauss_newton < adam, "{gauss_newton} vs Adam {adam}");
     // An unknown optimiser is a usage error (clap's exit code 2).
-    let out = dreb(&["veo", "learn", "--data", path(&data), "--optimizer", "newton"]);
+    let out = dreb(&[
+        "veo",
+        "learn",
+        "--data",
+        path(&data),
+        "--optimizer",
+        "newton",
+    ]);
     out.expect_code(2);
     assert!(out.stderr.contains("'newton'"), "{}", out.stderr);
 }

@@ -287,6 +287,26 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
         None => homogeneous.lame.clone(),
     };
+    // Median relative error of E inside the soft band, the stiff band and
+    // elsewhere.
+    let band_errors = |lame: &LameField| -> [f64; 3] {
+        let young = lame.young_moduli();
+        let median_error = |select: &dyn Fn(f64) -> bool| {
+            let mut e: Vec<f64> = (0..n)
+                .filter(|&i| select(bar.positions[i].x))
+                .map(|i| (young[i] - bar.young[i]).abs() / bar.young[i])
+                .collect();
+            e.sort_by(f64::total_cmp);
+            e[e.len() / 2]
+        };
+        let (s0, s1, _) = bar::SOFT_BAND;
+        let (h0, h1, _) = bar::STIFF_BAND;
+        [
+            median_error(&|x| x > s0 && x < s1),
+            median_error(&|x| x > h0 && x < h1),
+            median_error(&|x| !((x > s0 && x < s1) || (x > h0 && x < h1))),
+        ]
+    };
     let timer = Instant::now();
     let report_every = args.report_every;
     let learned = learner.learn_with(
@@ -307,13 +327,17 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         |state| {
             if report_every > 0 && state.epoch > 0 && state.epoch % report_every == 0 {
                 match evaluate(state.lame) {
-                    Ok(t) => println!(
-                        "  epoch {}: loss {:.3e}, test average {:.4} mm, {:.0} s",
-                        state.epoch,
-                        state.loss,
-                        t.average * 1e3,
-                        timer.elapsed().as_secs_f64()
-                    ),
+                    Ok(t) => {
+                        let [soft, stiff, elsewhere] = band_errors(state.lame);
+                        println!(
+                            "  epoch {}: loss {:.3e}, test average {:.4} mm, E errors {soft:.3} / \
+                             {stiff:.3} / {elsewhere:.3}, {:.0} s",
+                            state.epoch,
+                            state.loss,
+                            t.average * 1e3,
+                            timer.elapsed().as_secs_f64()
+                        )
+                    }
                     Err(e) => println!("  epoch {}: evaluation failed: {e}", state.epoch),
                 }
                 std::io::stdout().flush().ok();
@@ -338,14 +362,6 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     print("learned", &evaluate(&learned.lame)?);
 
     let young = learned.lame.young_moduli();
-    let median_error = |select: &dyn Fn(f64) -> bool| {
-        let mut e: Vec<f64> = (0..n)
-            .filter(|&i| select(bar.positions[i].x))
-            .map(|i| (young[i] - bar.young[i]).abs() / bar.young[i])
-            .collect();
-        e.sort_by(f64::total_cmp);
-        e[e.len() / 2]
-    };
     let layers = layer.iter().max().map_or(0, |m| m + 1);
     let profile: Vec<String> = (0..layers)
         .map(|l| {
@@ -361,13 +377,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         "median learned E per layer x = const, kPa: {}",
         profile.join(" ")
     );
-    let (s0, s1, _) = bar::SOFT_BAND;
-    let (h0, h1, _) = bar::STIFF_BAND;
+    let [soft, stiff, elsewhere] = band_errors(&learned.lame);
     println!(
-        "median relative error of E: soft band {:.3}, stiff band {:.3}, elsewhere {:.3}",
-        median_error(&|x| x > s0 && x < s1),
-        median_error(&|x| x > h0 && x < h1),
-        median_error(&|x| !((x > s0 && x < s1) || (x > h0 && x < h1))),
+        "median relative error of E: soft band {soft:.3}, stiff band {stiff:.3}, elsewhere {elsewhere:.3}"
     );
     Ok(())
 }

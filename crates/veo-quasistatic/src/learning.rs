@@ -45,8 +45,8 @@
 //! threads.
 
 use std::ops::ControlFlow;
-use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Mutex, OnceLock};
 use std::time::Instant;
 
 use geom_common::conjugate_gradient::{CgStart, CgStop, ConjugateGradient};
@@ -56,7 +56,9 @@ use nalgebra::{Matrix3, SVector, Vector3};
 use rayon::prelude::*;
 
 use crate::error::{Result, VeoError};
-use crate::forward::{HessianKind, Loads, ResolvedLoads, Simulator, Workspace, flatten, unflatten};
+use crate::forward::{
+    ForwardSolver, HessianKind, Loads, ResolvedLoads, Simulator, Workspace, flatten, unflatten,
+};
 use crate::gauss_newton;
 use crate::lbfgs::Lbfgs;
 use crate::line_search::{Evaluated, backtrack, cap_step};
@@ -297,6 +299,9 @@ pub struct Learner<'s> {
     /// Loss evaluations so far: each moves the warm starts, and with them
     /// the states the Gauss–Newton linearisations are valid at.
     evaluations: AtomicUsize,
+    /// Whether the Gauss–Newton products factor every frame's Hessian
+    /// (decided on first use, [`Learner::new_frame_solver`]).
+    gauss_newton_factors: OnceLock<bool>,
 }
 
 /// Number of Newton workspaces a [`Learner`] spreads its frames over (at
@@ -358,6 +363,7 @@ impl<'s> Learner<'s> {
             lanes,
             frames_per_lane,
             evaluations: AtomicUsize::new(0),
+            gauss_newton_factors: OnceLock::new(),
         })
     }
 
@@ -846,13 +852,35 @@ impl<'s> Learner<'s> {
         unreachable!("the loop returns on its second pass")
     }
 
+    /// A frame's solver for the Gauss–Newton products. Under
+    /// [`ForwardSolver::Auto`] a factorisation if one per frame fits in
+    /// [`GAUSS_NEWTON_FACTOR_BYTES`] (or if Newton has no two-level solver),
+    /// else the two-level solver; otherwise the solver the options name. A
+    /// product costs
+    /// two solves per frame, and a step takes tens of products, so a factor
+    /// (triangular solves) pays for itself where two-level conjugate
+    /// gradients (tens of iterations per solve) do not; but on the 23k-point
+    /// bar one factor has 110M entries.
     fn new_frame_solver(&self) -> Result<FrameSolver> {
-        Ok(match self.simulator.new_two_level()? {
-            Some(two_level) => FrameSolver::TwoLevel(Box::new(two_level)),
-            None => FrameSolver::Factor(Box::new(SparseCholesky::from_pattern(
-                self.simulator.pattern(),
-            )?)),
-        })
+        let cholesky = || SparseCholesky::from_pattern(self.simulator.pattern());
+        let factor_fits = match (
+            self.simulator.options().solver,
+            self.gauss_newton_factors.get(),
+        ) {
+            (ForwardSolver::Direct, _) => true,
+            (ForwardSolver::TwoLevel, _) => false,
+            (ForwardSolver::Auto, Some(&fits)) => fits,
+            (ForwardSolver::Auto, None) => {
+                let nnz = cholesky()?.factor_nnz();
+                let fits = self.frames.len() * nnz * std::mem::size_of::<f64>()
+                    <= GAUSS_NEWTON_FACTOR_BYTES;
+                *self.gauss_newton_factors.get_or_init(|| fits)
+            }
+        };
+        if !factor_fits && let Some(two_level) = self.simulator.new_two_level()? {
+            return Ok(FrameSolver::TwoLevel(Box::new(two_level)));
+        }
+        Ok(FrameSolver::Factor(Box::new(cholesky()?)))
     }
 
     /// Prepares `solver` for the exact Hessian at `x`, or the projected one
@@ -939,6 +967,11 @@ impl<'s> Learner<'s> {
         a
     }
 }
+
+/// Memory the Gauss–Newton products may spend on one Cholesky factor per
+/// training frame (4 GiB); beyond it they solve by two-level conjugate
+/// gradients, if Newton uses them.
+pub const GAUSS_NEWTON_FACTOR_BYTES: usize = 4 << 30;
 
 /// Relative residual of the two-level adjoint solves: the loss gradient is
 /// then accurate to far better than the optimiser needs.
