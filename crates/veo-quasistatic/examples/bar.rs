@@ -7,7 +7,7 @@
 //! (defaults 5, 60, 0). Flags:
 //! - `--optimizer adam|lbfgs|gauss-newton` (default adam) for both fits;
 //! - `--products N`, `--forcing η`: Gauss–Newton's products per step and
-//!   forcing term (defaults 10 and 0.1);
+//!   forcing term (defaults 60 and 10⁻³);
 //! - `--split seeded|nozzle`: the seeded 30/10 split (seed 7, default) or
 //!   train on nozzle x < 140 mm and test on the rest;
 //! - `--fine`: observations from the bar at half the spacing (another

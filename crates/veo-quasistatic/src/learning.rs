@@ -138,12 +138,14 @@ impl Optimizer {
         }
     }
 
-    /// Gauss–Newton with at most 10 products per step, forcing term 0.1
-    /// and steps of at most 0.5 in log space.
+    /// Gauss–Newton with at most 60 products per step, forcing term 10⁻³
+    /// and steps of at most 0.5 in log space. On the 10 mm bar benchmark
+    /// (docs/veo.md) 10 products and 0.1 end 40 steps at 400 times the
+    /// loss of 60 and 10⁻³ (2·10⁻⁶ against 6·10⁻⁹ m²), in half the time.
     pub fn gauss_newton() -> Self {
         Self::GaussNewton {
-            max_products: 10,
-            tolerance: 0.1,
+            max_products: 60,
+            tolerance: 1e-3,
             max_step: 0.5,
         }
     }

@@ -377,8 +377,8 @@ pub enum OptimizerSpec {
     /// L-BFGS (10 pairs, steps ≤ 0.5 in log space); an epoch is one
     /// iteration.
     Lbfgs,
-    /// Gauss–Newton by truncated conjugate gradients (10 products a step,
-    /// forcing term 0.1, steps ≤ 0.5); an epoch is one step.
+    /// Gauss–Newton by truncated conjugate gradients (60 products a step,
+    /// forcing term 10⁻³, steps ≤ 0.5); an epoch is one step.
     GaussNewton,
 }
 
