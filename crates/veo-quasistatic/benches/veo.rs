@@ -1,7 +1,8 @@
 //! Forward solves (cold and warm), the parts of one Newton iteration
 //! (Hessian assembly with and without the eigenvalue projection, numeric
-//! Cholesky factorisation), one adjoint gradient, one Adam epoch and one
-//! L-BFGS iteration on a clamped bar, the set-up of the synthetic benchmark
+//! Cholesky factorisation), one adjoint gradient, one Adam epoch, one
+//! L-BFGS iteration, one Gauss–Newton product and one Gauss–Newton step on
+//! a clamped bar, the set-up of the synthetic benchmark
 //! (`veo_quasistatic::bar`) at a coarse spacing.
 //!
 //! `VEO_BENCH_SPACING` (mm) sets the spacing: 5 (default, about 3k points)
@@ -182,6 +183,27 @@ fn benches(c: &mut Criterion) {
     };
     group.bench_function("lbfgs_iteration_4_frames", |b| {
         b.iter(|| all.learn(&start, &lbfgs).expect("iteration"))
+    });
+    // A product with the frames' factors already made (the first product
+    // after an evaluation makes them), as in all but one of a step's.
+    let gradient = all
+        .loss_gradient(&start, GradientMethod::Adjoint)
+        .expect("gradient");
+    all.gauss_newton_product(&start, &gradient.d_mu, &gradient.d_lambda)
+        .expect("product");
+    group.bench_function("gauss_newton_product_4_frames", |b| {
+        b.iter(|| {
+            all.gauss_newton_product(&start, &gradient.d_mu, &gradient.d_lambda)
+                .expect("product")
+        })
+    });
+    let gauss_newton = LearningOptions {
+        epochs: 1,
+        optimizer: Optimizer::gauss_newton(),
+        ..LearningOptions::default()
+    };
+    group.bench_function("gauss_newton_step_4_frames", |b| {
+        b.iter(|| all.learn(&start, &gauss_newton).expect("step"))
     });
     group.finish();
 }
