@@ -2,9 +2,11 @@
 //! `veo_quasistatic::bar` at a chosen spacing (2.5 mm: the 23 409-point bar
 //! of the benchmark): a forward frame solved cold (from P₀) and warm (from
 //! the previous load case's equilibrium), one adjoint gradient of one frame
-//! (its warm start converged), and one learning epoch over 30 frames
-//! (`learn` with one Adam step: two loss-gradient passes, from P₀). The
-//! cases are those of `cargo bench -p veo-quasistatic --bench veo`.
+//! (its warm start converged), one learning epoch over 30 frames
+//! (`learn` with one Adam step: two loss-gradient passes, from P₀), and
+//! Gauss–Newton products over those 30 frames (the first of a step, which
+//! factors every frame's Hessian, and a later one). The cases are those of
+//! `cargo bench -p veo-quasistatic --bench veo`.
 
 use std::process::ExitCode;
 use std::time::Instant;
@@ -182,6 +184,33 @@ pub fn run(args: &VeoBenchArgs) -> Result<ExitCode> {
     })?;
     report.measurements.push(Measurement {
         name: "learning epoch, 30 frames (2 loss-gradient passes from P₀)",
+        seconds,
+        newton_iterations: 0,
+    });
+
+    // Gauss–Newton products over the training frames at their equilibria:
+    // the first after an evaluation linearises (factors) every frame, the
+    // others reuse that.
+    let learner = Learner::try_new(&sim, &training)?;
+    let gradient = learner.loss_gradient(&initial, GradientMethod::Adjoint)?;
+    let product = || {
+        learner
+            .gauss_newton_product(&initial, &gradient.d_mu, &gradient.d_lambda)
+            .map(|_| ())
+    };
+    let seconds = fastest(
+        args.repeats,
+        || Ok(learner.loss(&initial)?),
+        |_| Ok(product()?),
+    )?;
+    report.measurements.push(Measurement {
+        name: "Gauss–Newton product, 30 frames, first of a step",
+        seconds,
+        newton_iterations: 0,
+    });
+    let seconds = fastest(args.repeats, || Ok(()), |()| Ok(product()?))?;
+    report.measurements.push(Measurement {
+        name: "Gauss–Newton product, 30 frames, later ones",
         seconds,
         newton_iterations: 0,
     });
