@@ -676,7 +676,7 @@ fn a_dropped_object_rests_on_the_plane() {
 #[test]
 fn bench_veo_runs_with_either_solver_and_rejects_an_unknown_one() {
     // The 10 mm bar (525 points, 1.5k free DOFs): `auto` keeps the direct
-    // solver there, `two_level` forces the other; both time the four cases.
+    // solver there, `two_level` forces the other; both time the six cases.
     for (solver, two_level) in [("auto", false), ("two_level", true)] {
         let out = dreb(&[
             "bench",
@@ -692,7 +692,7 @@ fn bench_veo_runs_with_either_solver_and_rejects_an_unknown_one() {
         assert_eq!(report["two_level"], two_level, "{report}");
         assert_eq!(report["points"], 525, "{report}");
         let measurements = report["measurements"].as_array().unwrap();
-        assert_eq!(measurements.len(), 4, "{report}");
+        assert_eq!(measurements.len(), 6, "{report}");
         assert!(
             measurements
                 .iter()
