@@ -858,11 +858,10 @@ impl<'s> Learner<'s> {
     /// [`ForwardSolver::Auto`] a factorisation if one per frame fits in
     /// [`GAUSS_NEWTON_FACTOR_BYTES`] (or if Newton has no two-level solver),
     /// else the two-level solver; otherwise the solver the options name. A
-    /// product costs
-    /// two solves per frame, and a step takes tens of products, so a factor
-    /// (triangular solves) pays for itself where two-level conjugate
-    /// gradients (tens of iterations per solve) do not; but on the 23k-point
-    /// bar one factor has 110M entries.
+    /// product costs two solves per frame, and a step takes tens of
+    /// products, so a factor (triangular solves) pays for itself where
+    /// two-level conjugate gradients (tens of iterations per solve) do not;
+    /// but on the 23k-point bar one factor has 110M entries.
     fn new_frame_solver(&self) -> Result<FrameSolver> {
         let cholesky = || SparseCholesky::from_pattern(self.simulator.pattern());
         let factor_fits = match (
