@@ -180,6 +180,28 @@ fn run_learns_the_bar_and_reports_table_4_1() {
     assert!(dir.path().join("plots/loss.png").exists());
 }
 
+/// `dreb veo learn` of `data` into `run`: three epochs of the main fit
+/// from E = 40 kPa, no homogeneous fit, plus `extra` arguments; its report.
+fn three_epochs(data: &Path, run: &Path, extra: &[&str]) -> serde_json::Value {
+    let mut args = vec![
+        "veo",
+        "learn",
+        "--data",
+        path(data),
+        "--epochs",
+        "3",
+        "--homogeneous-epochs",
+        "0",
+        "--young",
+        "4e4",
+        "--out",
+        path(run),
+    ];
+    args.extend_from_slice(extra);
+    dreb(&args).expect_code(0);
+    serde_json::from_str(&std::fs::read_to_string(run.join("report.json")).unwrap()).unwrap()
+}
+
 #[test]
 fn generate_then_learn_writes_the_field_and_a_falling_loss() {
     let dir = tempfile::tempdir().unwrap();
@@ -194,25 +216,7 @@ fn generate_then_learn_writes_the_field_and_a_falling_loss() {
     assert_eq!(rows.iter().filter(|r| r[attached] == 1.0).count(), 4);
 
     let run = dir.path().join("run");
-    dreb(&[
-        "veo",
-        "learn",
-        "--data",
-        path(&data),
-        "--epochs",
-        "3",
-        "--homogeneous-epochs",
-        "0",
-        "--young",
-        "4e4",
-        "--out",
-        path(&run),
-        "--record",
-        "mcap",
-    ])
-    .expect_code(0);
-    let report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(run.join("report.json")).unwrap()).unwrap();
+    let report = three_epochs(&data, &run, &["--record", "mcap"]);
     let l = losses(&report["result"]["learning"]);
     assert!(l.windows(2).all(|w| w[1] < w[0]), "{l:?}");
     assert!(report["result"]["homogeneous"].is_null());
@@ -226,28 +230,7 @@ fn the_optimizer_is_chosen_on_the_command_line() {
     // Three epochs of the main fit from the same start, per optimiser.
     let final_loss = |optimizer: &str| {
         let run = dir.path().join(optimizer);
-        dreb(&[
-            "veo",
-            "learn",
-            "--data",
-            path(&data),
-            "--epochs",
-            "3",
-            "--homogeneous-epochs",
-            "0",
-            "--young",
-            "4e4",
-            "--optimizer",
-            optimizer,
-            "--out",
-            path(&run),
-            "--record",
-            "none",
-        ])
-        .expect_code(0);
-        let report: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(run.join("report.json")).unwrap())
-                .unwrap();
+        let report = three_epochs(&data, &run, &["--optimizer", optimizer, "--record", "none"]);
         let l = losses(&report["result"]["learning"]);
         assert!(l.windows(2).all(|w| w[1] < w[0]), "{optimizer}: {l:?}");
         *l.last().unwrap()

@@ -169,23 +169,9 @@ fn benches(c: &mut Criterion) {
         })
     });
     let all = Learner::try_new(sim, &observations).expect("learner");
-    let epoch = LearningOptions {
-        epochs: 1,
-        ..LearningOptions::default()
-    };
-    group.bench_function("epoch_4_frames", |b| {
-        b.iter(|| all.learn(&start, &epoch).expect("epoch"))
-    });
-    let lbfgs = LearningOptions {
-        epochs: 1,
-        optimizer: Optimizer::lbfgs(),
-        ..LearningOptions::default()
-    };
-    group.bench_function("lbfgs_iteration_4_frames", |b| {
-        b.iter(|| all.learn(&start, &lbfgs).expect("iteration"))
-    });
-    // A product with the frames' factors already made (the first product
-    // after an evaluation makes them), as in all but one of a step's.
+    // A Gauss–Newton product with the frames' factors already made (the
+    // first product after an evaluation makes them), as in all but one of a
+    // step's.
     let gradient = all
         .loss_gradient(&start, GradientMethod::Adjoint)
         .expect("gradient");
@@ -197,14 +183,22 @@ fn benches(c: &mut Criterion) {
                 .expect("product")
         })
     });
-    let gauss_newton = LearningOptions {
-        epochs: 1,
-        optimizer: Optimizer::gauss_newton(),
-        ..LearningOptions::default()
-    };
-    group.bench_function("gauss_newton_step_4_frames", |b| {
-        b.iter(|| all.learn(&start, &gauss_newton).expect("step"))
-    });
+    // One epoch of each optimiser: an Adam step, an L-BFGS iteration, a
+    // Gauss–Newton step.
+    for (name, optimizer) in [
+        ("epoch_4_frames", Optimizer::Adam),
+        ("lbfgs_iteration_4_frames", Optimizer::lbfgs()),
+        ("gauss_newton_step_4_frames", Optimizer::gauss_newton()),
+    ] {
+        let options = LearningOptions {
+            epochs: 1,
+            optimizer,
+            ..LearningOptions::default()
+        };
+        group.bench_function(name, |b| {
+            b.iter(|| all.learn(&start, &options).expect("epoch"))
+        });
+    }
     group.finish();
 }
 

@@ -4,7 +4,7 @@
 
 use std::collections::VecDeque;
 
-use crate::line_search::{Evaluated, backtrack, cap_step};
+use crate::line_search::{Evaluated, backtrack, cap_step, norm_inf};
 
 /// The correction pairs (s, y, 1/sᵀy) of the last `memory` iterations.
 #[derive(Debug)]
@@ -104,8 +104,4 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
 
 fn axpy(a: f64, x: &[f64], y: &mut [f64]) {
     y.iter_mut().zip(x).for_each(|(y, x)| *y += a * x);
-}
-
-fn norm_inf(v: &[f64]) -> f64 {
-    v.iter().fold(0.0, |m, x| m.max(x.abs()))
 }

@@ -752,16 +752,7 @@ impl<'s> Learner<'s> {
             let x_next = iterates.get(k + 1).unwrap_or(&final_x);
             let alpha = steps[k];
             let mut a = rhs.clone();
-            let loads = &f.loads;
-            let energy = self
-                .simulator
-                .energy(lame, loads, HessianKind::Projected { floor });
-            ws.assembler.hessian_into(
-                &energy,
-                x_prev,
-                geom_common::assembly::PsdProjection::None,
-                &mut ws.values,
-            );
+            self.assemble_hessian(ws, lame, &f.loads, x_prev, HessianKind::Projected { floor });
             ws.factor_values()
                 .map_err(|cause| VeoError::AdjointFailed { frame, cause })?
                 .solve_in_place(&mut a);
@@ -788,6 +779,35 @@ impl<'s> Learner<'s> {
         })
     }
 
+    /// The Hessians an adjoint solve tries, in order, each with whether it
+    /// is the projected one: the exact Hessian, then the projected one.
+    fn adjoint_hessians(&self) -> [(HessianKind, bool); 2] {
+        let floor = self.simulator.options().projection_floor;
+        [
+            (HessianKind::Exact, false),
+            (HessianKind::Projected { floor }, true),
+        ]
+    }
+
+    /// Assembles the `kind` Hessian of the frame `loads` at `x` into
+    /// `ws.values`.
+    fn assemble_hessian(
+        &self,
+        ws: &mut Workspace,
+        lame: &LameField,
+        loads: &ResolvedLoads,
+        x: &[f64],
+        kind: HessianKind,
+    ) {
+        let energy = self.simulator.energy(lame, loads, kind);
+        ws.assembler.hessian_into(
+            &energy,
+            x,
+            geom_common::assembly::PsdProjection::None,
+            &mut ws.values,
+        );
+    }
+
     /// Overwrites `rhs` with $H^{-1}\,$`rhs` for the exact Hessian $H$ at
     /// `x`, or the projected one if the exact one is not positive definite;
     /// returns whether the projected one was used. With the two-level
@@ -804,19 +824,9 @@ impl<'s> Learner<'s> {
         x: &[f64],
         rhs: &mut [f64],
     ) -> Result<bool> {
-        let floor = self.simulator.options().projection_floor;
         let b = rhs.to_vec();
-        for (kind, projected) in [
-            (HessianKind::Exact, false),
-            (HessianKind::Projected { floor }, true),
-        ] {
-            let energy = self.simulator.energy(lame, loads, kind);
-            ws.assembler.hessian_into(
-                &energy,
-                x,
-                geom_common::assembly::PsdProjection::None,
-                &mut ws.values,
-            );
+        for (kind, projected) in self.adjoint_hessians() {
+            self.assemble_hessian(ws, lame, loads, x, kind);
             if let Some(two_level) = ws.newton.two_level_mut() {
                 match two_level.update(&ws.values) {
                     Ok(()) => {
@@ -864,6 +874,8 @@ impl<'s> Learner<'s> {
     /// but on the 23k-point bar one factor has 110M entries.
     fn new_frame_solver(&self) -> Result<FrameSolver> {
         let cholesky = || SparseCholesky::from_pattern(self.simulator.pattern());
+        // The symbolic analysis that sizes the factor, kept if it is used.
+        let mut analysed = None;
         let factor_fits = match (
             self.simulator.options().solver,
             self.gauss_newton_factors.get(),
@@ -872,8 +884,8 @@ impl<'s> Learner<'s> {
             (ForwardSolver::TwoLevel, _) => false,
             (ForwardSolver::Auto, Some(&fits)) => fits,
             (ForwardSolver::Auto, None) => {
-                let nnz = cholesky()?.factor_nnz();
-                let fits = self.frames.len() * nnz * std::mem::size_of::<f64>()
+                let symbolic = analysed.insert(cholesky()?);
+                let fits = self.frames.len() * symbolic.factor_nnz() * std::mem::size_of::<f64>()
                     <= GAUSS_NEWTON_FACTOR_BYTES;
                 *self.gauss_newton_factors.get_or_init(|| fits)
             }
@@ -881,7 +893,11 @@ impl<'s> Learner<'s> {
         if !factor_fits && let Some(two_level) = self.simulator.new_two_level()? {
             return Ok(FrameSolver::TwoLevel(Box::new(two_level)));
         }
-        Ok(FrameSolver::Factor(Box::new(cholesky()?)))
+        let symbolic = match analysed {
+            Some(symbolic) => symbolic,
+            None => cholesky()?,
+        };
+        Ok(FrameSolver::Factor(Box::new(symbolic)))
     }
 
     /// Prepares `solver` for the exact Hessian at `x`, or the projected one
@@ -895,18 +911,8 @@ impl<'s> Learner<'s> {
         x: &[f64],
         mut solver: FrameSolver,
     ) -> Result<FrameSolver> {
-        let floor = self.simulator.options().projection_floor;
-        for (kind, projected) in [
-            (HessianKind::Exact, false),
-            (HessianKind::Projected { floor }, true),
-        ] {
-            let energy = self.simulator.energy(lame, &f.loads, kind);
-            ws.assembler.hessian_into(
-                &energy,
-                x,
-                geom_common::assembly::PsdProjection::None,
-                &mut ws.values,
-            );
+        for (kind, projected) in self.adjoint_hessians() {
+            self.assemble_hessian(ws, lame, &f.loads, x, kind);
             let prepared = match &mut solver {
                 FrameSolver::Factor(cholesky) => cholesky.factor(&ws.values),
                 FrameSolver::TwoLevel(two_level) => two_level.update(&ws.values),

@@ -53,8 +53,13 @@ pub(crate) fn backtrack<X, E>(
 
 /// `direction` scaled down, if needed, to an ∞-norm of at most `max_step`.
 pub(crate) fn cap_step(direction: &mut [f64], max_step: f64) {
-    let norm = direction.iter().fold(0.0_f64, |m, x| m.max(x.abs()));
+    let norm = norm_inf(direction);
     if norm > max_step {
         direction.iter_mut().for_each(|d| *d *= max_step / norm);
     }
+}
+
+/// The largest absolute entry.
+pub(crate) fn norm_inf(v: &[f64]) -> f64 {
+    v.iter().fold(0.0, |m, x| m.max(x.abs()))
 }

@@ -217,14 +217,16 @@ fn homogeneous_fit_matches_homogeneous_truth() {
     assert!(report.lame.mu().iter().all(|&m| m == got.mu));
 }
 
-#[test]
-fn lbfgs_recovers_a_two_material_field_in_few_iterations() {
+/// Learns the two-material field of the clamped block with `optimizer`
+/// (the Poisson ratios differ between the groups and from the start, so
+/// the optimiser has to follow the shallow ν valley too) and checks that it
+/// is recovered: the loss falls by 10⁸, monotonically (every accepted step
+/// decreases it), μ to 0.1 % and λ, the weakly observed one, to 1 %.
+fn recover_two_materials(optimizer: veo_quasistatic::Optimizer) -> veo_quasistatic::LearningReport {
     let sim = Simulator::try_new(clamped_block(8, 3, 3, 13), tight()).unwrap();
     let n = sim.object().len();
     let rest = sim.object().rest_positions();
     let labels: Vec<usize> = rest.iter().map(|p| usize::from(p.x > 3.5)).collect();
-    // Unlike the Adam test, the Poisson ratios differ between the groups
-    // and from the start: L-BFGS follows the shallow ν valley too.
     let truth_of = |label: usize| {
         let p = if label == 0 {
             veo_quasistatic::LameParameters::from_young_poisson(2.6, 0.3).unwrap()
@@ -242,7 +244,7 @@ fn lbfgs_recovers_a_two_material_field_in_few_iterations() {
         epochs: 60,
         grouping: Grouping::Labels(labels.clone()),
         loss_tolerance: 1e-14,
-        optimizer: veo_quasistatic::Optimizer::lbfgs(),
+        optimizer,
         ..LearningOptions::default()
     };
     let report = learner
@@ -251,21 +253,25 @@ fn lbfgs_recovers_a_two_material_field_in_few_iterations() {
     let first = report.loss_history[0];
     let last = *report.loss_history.last().unwrap();
     assert!(last < 1e-8 * first, "loss {first} -> {last}");
-    // Stopped on the loss tolerance (34 iterations when written), well
-    // within the budget; the Adam test above needs 250 epochs with ν fixed.
-    assert!(report.epochs < 60, "{} iterations", report.epochs);
-    // Monotone: every accepted L-BFGS step decreases the loss.
     assert!(report.loss_history.windows(2).all(|w| w[1] < w[0]));
     for i in [0, n - 1] {
         let (mu, lambda) = truth_of(labels[i]);
         let got = report.lame.get(i);
-        // 0.1 % on μ and 1 % on λ (λ is the weakly observed one).
         assert!((got.mu - mu).abs() < 1e-3 * mu, "μ at {i}: {got:?}");
         assert!(
             (got.lambda - lambda).abs() < 1e-2 * lambda,
             "λ at {i}: {got:?}"
         );
     }
+    report
+}
+
+#[test]
+fn lbfgs_recovers_a_two_material_field_in_few_iterations() {
+    let report = recover_two_materials(veo_quasistatic::Optimizer::lbfgs());
+    // Stopped on the loss tolerance (34 iterations when written), well
+    // within the budget; the Adam test above needs 250 epochs with ν fixed.
+    assert!(report.epochs < 60, "{} iterations", report.epochs);
 }
 
 #[test]
@@ -367,50 +373,11 @@ fn gauss_newton_product_is_symmetric_and_positive_semidefinite() {
 
 #[test]
 fn gauss_newton_recovers_a_two_material_field_in_fewer_iterations_than_lbfgs() {
-    // The problem of the L-BFGS test above (different ν per group, start
-    // away from both), which L-BFGS solves in 34 iterations.
-    let sim = Simulator::try_new(clamped_block(8, 3, 3, 13), tight()).unwrap();
-    let n = sim.object().len();
-    let rest = sim.object().rest_positions();
-    let labels: Vec<usize> = rest.iter().map(|p| usize::from(p.x > 3.5)).collect();
-    let truth_of = |label: usize| {
-        let p = if label == 0 {
-            veo_quasistatic::LameParameters::from_young_poisson(2.6, 0.3).unwrap()
-        } else {
-            veo_quasistatic::LameParameters::from_young_poisson(0.8, 0.4).unwrap()
-        };
-        (p.mu, p.lambda)
-    };
-    let truth = field(n, |i| truth_of(labels[i]));
-    let forces = frame_forces(&sim);
-    let observed = observe(&sim, &truth, &forces);
-    let learner = Learner::try_new(&sim, &observations(&forces, &observed)).unwrap();
-    let start = veo_quasistatic::LameParameters::from_young_poisson(1.3, 0.25).unwrap();
-    let options = LearningOptions {
-        epochs: 60,
-        grouping: Grouping::Labels(labels.clone()),
-        loss_tolerance: 1e-14,
-        optimizer: veo_quasistatic::Optimizer::gauss_newton(),
-        ..LearningOptions::default()
-    };
-    let report = learner
-        .learn(&field(n, |_| (start.mu, start.lambda)), &options)
-        .unwrap();
-    let first = report.loss_history[0];
-    let last = *report.loss_history.last().unwrap();
-    assert!(last < 1e-8 * first, "loss {first} -> {last}");
+    // The problem of the L-BFGS test above, which L-BFGS solves in 34
+    // iterations.
+    let report = recover_two_materials(veo_quasistatic::Optimizer::gauss_newton());
     // 11 iterations when written.
     assert!(report.epochs < 15, "{} iterations", report.epochs);
-    assert!(report.loss_history.windows(2).all(|w| w[1] < w[0]));
-    for i in [0, n - 1] {
-        let (mu, lambda) = truth_of(labels[i]);
-        let got = report.lame.get(i);
-        assert!((got.mu - mu).abs() < 1e-3 * mu, "μ at {i}: {got:?}");
-        assert!(
-            (got.lambda - lambda).abs() < 1e-2 * lambda,
-            "λ at {i}: {got:?}"
-        );
-    }
 }
 
 #[test]
