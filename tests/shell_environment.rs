@@ -2,7 +2,7 @@
 //! through a paper strip swells its rest state (thesis §2.3–2.4, Fig. 2.5),
 //! and bad `[environment]` input is rejected with its key path.
 
-use dreb_tests::{dreb, run_report, test_scene};
+use dreb_tests::{dreb, repo_root, run_report, test_scene};
 
 /// Runs a test scene into a fresh folder and returns its report.
 fn run(scene: &str, out: &std::path::Path, sets: &[&str]) -> serde_json::Value {
@@ -71,6 +71,63 @@ fn painted_paper_strip_curls_away_from_the_wet_face_then_uncurls() {
     // The run wrote the full time series.
     let csv = std::fs::read_to_string(dir.path().join("environment.csv")).unwrap();
     assert_eq!(csv.lines().count(), 1 + 1 + 200, "header, t = 0, 200 steps");
+}
+
+#[test]
+fn the_thinnest_drying_annulus_lifts_its_rim_into_a_triangle_and_back_into_a_roll() {
+    // Thesis Fig. 2.11 and §2.7.3: the rim of a drying annulus lifts into
+    // n-gons, n falling over time. The scene at 0.05 mm (8 rings, 2.8 s of
+    // the 12 s) reports the dominant rim mode over time: a roll about one
+    // axis (mode 2) from the first steps, a three-lobed rim from 0.42 s, and
+    // the roll again from 2.46 s (measured; the same sequence at 16 and 24
+    // rings, docs/shell.md "Rim lobes over time").
+    let dir = tempfile::tempdir().unwrap();
+    let report = run_report(
+        &repo_root().join("scenes/annulus_drying.toml"),
+        dir.path(),
+        &["--record", "none"],
+        &["material.thickness=5e-5", "time.duration=2.8"],
+    );
+    assert_eq!(report["status"], "completed");
+    let lobes = &report["result"]["analysis"]["environment"]["rim_lobes"];
+    // A run counts once the rim's lift exceeds the sheet's thickness.
+    let lift = lobes["lift_threshold"].as_f64().unwrap();
+    assert!((lift - 5e-5).abs() < 1e-12, "{lift}");
+    let runs = lobes["runs"].as_array().unwrap();
+    let field = |r: &serde_json::Value, k: &str| r[k].as_f64().unwrap();
+    // The lasting shapes, longer than 0.1 s (the first few steps pass
+    // briefly through modes 6 and 3 as the flat sheet starts to curl).
+    let lasting: Vec<(u64, f64, f64)> = runs
+        .iter()
+        .filter(|r| field(r, "to") - field(r, "from") > 0.1)
+        .map(|r| {
+            (
+                r["mode"].as_u64().unwrap(),
+                field(r, "from"),
+                field(r, "to"),
+            )
+        })
+        .collect();
+    let modes: Vec<u64> = lasting.iter().map(|r| r.0).collect();
+    assert_eq!(modes, [2, 3, 2], "{runs:?}");
+    let (_, from, to) = lasting[1];
+    assert!((0.3..0.6).contains(&from), "triangle from {from} s");
+    assert!((2.0..2.7).contains(&to), "triangle until {to} s");
+    // The triangle's lobes stand well clear of the sheet: millimetres.
+    let triangle = runs
+        .iter()
+        .find(|r| r["mode"] == 3 && field(r, "to") == to)
+        .unwrap();
+    assert!(field(triangle, "peak_amplitude") > 2e-3, "{triangle}");
+
+    // The CSV carries the rim columns.
+    let csv = std::fs::read_to_string(dir.path().join("environment.csv")).unwrap();
+    assert!(
+        csv.lines()
+            .next()
+            .unwrap()
+            .ends_with(",rim_mode,rim_amplitude")
+    );
 }
 
 #[test]

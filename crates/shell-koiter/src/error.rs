@@ -111,6 +111,9 @@ pub enum ShellError {
         /// Number of points fitted.
         vertices: usize,
     },
+    /// A closed mesh has no boundary loop, so no rim to measure.
+    #[error("the mesh has no boundary loop, so it has no rim")]
+    NoBoundary,
     /// L-BFGS reached its iteration limit.
     #[error(
         "L-BFGS did not converge in {iterations} iterations \

@@ -27,6 +27,8 @@
 //!   throughput, one Newton iteration), for the bench and `dreb bench shell`.
 //! - [`disk_to_sphere`]: shape descriptors of the disk grown into a sphere
 //!   (interior curvature, the rim against the fitted sphere).
+//! - [`rim_modes`]: Fourier modes of a sheet's rim height, the lobes of a
+//!   curling annulus.
 //! - [`diffusion`]: moisture or heat diffusion through the thickness and along
 //!   the sheet (thesis eqs. 2.4–2.5).
 //!
@@ -59,6 +61,7 @@ pub mod material;
 pub mod midedge;
 pub mod midedge_director;
 pub mod rest_state;
+pub mod rim_modes;
 pub mod step_solver;
 
 pub use error::{Result, ShellError};

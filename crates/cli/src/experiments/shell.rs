@@ -133,7 +133,11 @@ pub fn run(
     let mut driver = match (&scene.environment, &env_fields) {
         (Some(spec), Some(fields)) => Driver::Environment(
             Box::new(environment::build(spec, fields, sim, &mesh, reference)?),
-            environment::EnvironmentLog::new(spec.quantity.name()),
+            environment::EnvironmentLog::new(
+                spec.quantity.name(),
+                &mesh,
+                fields.thickness.iter().sum::<f64>() / fields.thickness.len().max(1) as f64,
+            ),
         ),
         _ => Driver::Plain(Box::new(sim)),
     };

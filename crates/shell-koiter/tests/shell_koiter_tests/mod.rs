@@ -9,4 +9,5 @@ mod ground;
 mod growth;
 mod hinge;
 mod koiter_energy;
+mod rim_modes;
 mod step_solver;

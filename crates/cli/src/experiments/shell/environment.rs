@@ -17,6 +17,7 @@ use shell_koiter::dynamics::ShellSimulation;
 use shell_koiter::environment::{EnvironmentalShell, FaceSwelling, SwellingLaw};
 use shell_koiter::growth::{self, Bilayer, MachineDirection, RestForms};
 use shell_koiter::rest_state::rest_forms_of;
+use shell_koiter::rim_modes::Rim;
 
 use crate::scene::shell::ShellMaterial;
 use crate::scene::shell::environment::{
@@ -245,22 +246,37 @@ struct Sample {
     bottom: f64,
     mean_curvature: f64,
     height: f64,
+    /// The rim's dominant mode n ≥ 2 (NaN without a rim).
+    rim_mode: f64,
+    /// Its amplitude.
+    rim_amplitude: f64,
 }
 
+/// Highest rim mode measured.
+const MAX_RIM_MODE: usize = 16;
+
 /// The time series of an environmental run: ∫ m dV, the mean m⁺ and m⁻,
-/// the area-weighted mean curvature tr(a⁻¹b)/2 of the current shape and its
-/// height (extent along z).
+/// the area-weighted mean curvature tr(a⁻¹b)/2 of the current shape, its
+/// height (extent along z) and the lobes of its rim (the dominant Fourier
+/// mode n ≥ 2 of the rim's height, [`Rim::modes`]).
 pub struct EnvironmentLog {
     name: &'static str,
     samples: Vec<Sample>,
+    rim: Option<Rim>,
+    /// The amplitude above which the rim counts as lifted into lobes.
+    lift: f64,
 }
 
 impl EnvironmentLog {
-    /// A log for the field called `name` ("moisture" or "temperature").
-    pub fn new(name: &'static str) -> Self {
+    /// A log for the field called `name` ("moisture" or "temperature") on
+    /// the rest mesh `mesh`; the rim (if the mesh has a boundary) counts as
+    /// lobed where its dominant mode's amplitude exceeds `lift`.
+    pub fn new(name: &'static str, mesh: &TriMesh, lift: f64) -> Self {
         Self {
             name,
             samples: Vec::new(),
+            rim: Rim::outer(mesh).ok(),
+            lift,
         }
     }
 
@@ -271,6 +287,11 @@ impl EnvironmentLog {
         let mean = |x: &[f64]| x.iter().sum::<f64>() / x.len().max(1) as f64;
         let sim = shell.simulation();
         let (mean_curvature, height) = shape_measures(sim)?;
+        let (rim_mode, rim_amplitude) = self
+            .rim
+            .as_ref()
+            .and_then(|rim| rim.modes(sim.positions(), MAX_RIM_MODE).dominant(2))
+            .map_or((f64::NAN, f64::NAN), |(n, a)| (n as f64, a));
         let s = Sample {
             time: sim.time(),
             total: d.total(),
@@ -278,15 +299,22 @@ impl EnvironmentLog {
             bottom: mean(d.bottom()),
             mean_curvature,
             height,
+            rim_mode,
+            rim_amplitude,
         };
         self.samples.push(s);
-        Ok(vec![
+        let mut scalars = vec![
             (format!("total_{}", self.name), s.total),
             (format!("mean_{}_top", self.name), s.top),
             (format!("mean_{}_bottom", self.name), s.bottom),
             ("mean_curvature".into(), s.mean_curvature),
             ("height".into(), s.height),
-        ])
+        ];
+        if self.rim.is_some() {
+            scalars.push(("rim_mode".into(), s.rim_mode));
+            scalars.push(("rim_amplitude".into(), s.rim_amplitude));
+        }
+        Ok(scalars)
     }
 
     /// The per-vertex fields to colour the mesh with: m⁺, m⁻ and their
@@ -329,13 +357,20 @@ impl EnvironmentLog {
         let q = self.name;
         writeln!(
             out,
-            "time,total_{q},mean_{q}_top,mean_{q}_bottom,mean_curvature,height"
+            "time,total_{q},mean_{q}_top,mean_{q}_bottom,mean_curvature,height,rim_mode,rim_amplitude"
         )?;
         for s in &self.samples {
             writeln!(
                 out,
-                "{:e},{:e},{:e},{:e},{:e},{:e}",
-                s.time, s.total, s.top, s.bottom, s.mean_curvature, s.height
+                "{:e},{:e},{:e},{:e},{:e},{:e},{},{:e}",
+                s.time,
+                s.total,
+                s.top,
+                s.bottom,
+                s.mean_curvature,
+                s.height,
+                s.rim_mode,
+                s.rim_amplitude
             )?;
         }
         out.flush()?;
@@ -366,7 +401,19 @@ impl EnvironmentLog {
             .iter()
             .step_by(stride)
             .chain(std::iter::once(last))
-            .map(|s| json!([s.time, s.total, s.top, s.bottom, s.mean_curvature, s.height]))
+            .map(|s| {
+                // Without a rim the last two are NaN, which JSON writes as null.
+                json!([
+                    s.time,
+                    s.total,
+                    s.top,
+                    s.bottom,
+                    s.mean_curvature,
+                    s.height,
+                    s.rim_mode,
+                    s.rim_amplitude
+                ])
+            })
             .collect();
         json!({
             "quantity": self.name,
@@ -378,8 +425,45 @@ impl EnvironmentLog {
             "peak_height": tallest.height,
             "peak_height_time": tallest.time,
             "final_height": last.height,
-            "series_columns": ["time", "total", "mean_top", "mean_bottom", "mean_curvature", "height"],
+            "rim_lobes": self.rim_lobes(),
+            "series_columns": ["time", "total", "mean_top", "mean_bottom", "mean_curvature", "height", "rim_mode", "rim_amplitude"],
             "series": series,
+        })
+    }
+
+    /// The rim's sequence of lobed shapes: one entry per run of consecutive
+    /// samples with the same dominant mode above the lift threshold, with
+    /// its first and last time and its largest amplitude (thesis Fig. 2.11's
+    /// cascade of n-gons reads as a falling sequence of modes).
+    fn rim_lobes(&self) -> Value {
+        if self.rim.is_none() {
+            return Value::Null;
+        }
+        let mut runs: Vec<(f64, f64, f64, f64)> = Vec::new();
+        let mut open = false;
+        for s in &self.samples {
+            let lobed = s.rim_amplitude > self.lift;
+            if !lobed {
+                open = false;
+                continue;
+            }
+            match runs.last_mut() {
+                Some(run) if open && run.0 == s.rim_mode => {
+                    run.2 = s.time;
+                    run.3 = run.3.max(s.rim_amplitude);
+                }
+                _ => runs.push((s.rim_mode, s.time, s.time, s.rim_amplitude)),
+            }
+            open = true;
+        }
+        json!({
+            "lift_threshold": self.lift,
+            "runs": runs
+                .iter()
+                .map(|&(mode, from, to, amplitude)| {
+                    json!({ "mode": mode as usize, "from": from, "to": to, "peak_amplitude": amplitude })
+                })
+                .collect::<Vec<_>>(),
         })
     }
 }
