@@ -365,3 +365,88 @@ fn disk_grows_into_a_sphere_at_full_resolution() {
     let [lowest, highest] = shape.rim_deviation_range;
     assert!(lowest > 0.0 && highest < 0.01 * 0.25, "{shape:#?}");
 }
+
+/// Σ mᵢ vᵢ, and Σ mᵢ ‖vᵢ‖ as its scale.
+fn momentum(masses: &[f64], velocities: &[f64]) -> (Vector3<f64>, f64) {
+    masses.iter().zip(velocities.chunks_exact(3)).fold(
+        (Vector3::zeros(), 0.0),
+        |(p, scale), (&m, v)| {
+            let v = Vector3::new(v[0], v[1], v[2]);
+            (p + m * v, scale + m * v.norm())
+        },
+    )
+}
+
+#[test]
+fn a_free_growing_shell_keeps_its_momentum_unless_its_masses_change() {
+    // A free, damped disk (no pins, no gravity) whose rest state ramps toward
+    // the sphere's (a fifth of the way in 20 steps), from a perturbed flat start so that it
+    // moves asymmetrically. Elastic and damping forces are internal (they
+    // annihilate translations), and each Newton iteration with projected
+    // element Hessians keeps Σ m (x − x̃) at zero, so implicit Euler keeps
+    // Σ m v at its initial zero to round-off.
+    let mesh = generators::disk(1.0, 4).unwrap();
+    let n = mesh.num_faces();
+    let start = RestForms::no_growth(&mesh, NORMALS).unwrap();
+    let target = StereographicSphere { radius: 0.25 }
+        .rest_forms(&mesh)
+        .unwrap();
+    let rest_at = |w: f64| {
+        start
+            .interpolate(&target, w.min(1.0), RestInterpolation::Log)
+            .unwrap()
+            .into_rest_state(vec![0.01; n], vec![StVK::new(1e5, 0.3); n])
+            .unwrap()
+    };
+    let density = 1000.0;
+    let options = ShellOptions {
+        density,
+        damping_time: 1e-2,
+        projection: geom_common::assembly::PsdProjection::Clamp(0.0),
+        ..ShellOptions::default()
+    };
+    let mut initial = mesh.flat_positions();
+    for (v, z) in initial.iter_mut().skip(2).step_by(3).enumerate() {
+        *z = 1e-3 * ((7 * v) % 5) as f64;
+    }
+    let (dt, ramp) = (1e-3, 0.1);
+    let run = |update_masses: bool| {
+        let energy = KoiterShell::new(&mesh, rest_at(0.0), NORMALS);
+        let mut sim =
+            ShellSimulation::try_new(mesh.clone(), energy, initial.clone(), &[], options.clone())
+                .unwrap();
+        let mut worst: f64 = 0.0;
+        let mut created: f64 = 0.0;
+        for _ in 0..20 {
+            // With masses recomputed, the velocities are kept: mass that
+            // leaves or arrives moves with its vertex, so the step starts
+            // from Σ m_new v (and then conserves it).
+            let t = sim.time() + dt;
+            let masses = if update_masses {
+                lumped_masses(&mesh, &rest_at(t / ramp), density)
+            } else {
+                sim.masses().to_vec()
+            };
+            let (expected, _) = momentum(&masses, sim.velocities());
+            sim.step_with(dt, |s, t| {
+                s.set_rest_state(rest_at(t / ramp), update_masses);
+                Ok(())
+            })
+            .unwrap();
+            let (p, scale) = momentum(sim.masses(), sim.velocities());
+            assert!(scale > 0.0, "the disk moves");
+            worst = worst.max((p - expected).norm() / scale);
+            created = created.max(p.norm() / scale);
+        }
+        (worst, created)
+    };
+    // Measured: 5e-13 of Σ m‖v‖ with fixed masses, 6e-13 against Σ m_new v.
+    let (error, drift) = run(false);
+    assert!(error < 1e-10 && drift < 1e-10, "{error:e}, {drift:e}");
+    let (error, drift) = run(true);
+    assert!(error < 1e-10, "{error:e}");
+    // Here the kept velocities of the mass that changes leave the remaining
+    // disk a net momentum (3.4e-6 of Σ m‖v‖ after 20 steps; the drift of the
+    // dynamic disk_to_sphere runs, docs/shell.md).
+    assert!(drift > 1e-8, "{drift:e}");
+}
