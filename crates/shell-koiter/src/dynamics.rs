@@ -250,7 +250,8 @@ impl ShellSimulation {
 
     /// Replaces the rest state (growth, swelling); `update_masses` recomputes
     /// the lumped masses from the new ā (growth and moisture change the
-    /// mass, heat-shrinking plastic does not).
+    /// mass, heat-shrinking plastic does not). Velocities are kept, so the
+    /// mass that changes moves with its vertex and Σ m v becomes Σ m_new v.
     pub fn set_rest_state(&mut self, rest: ShellRestState, update_masses: bool) {
         if update_masses {
             self.inertia.mass = lumped_masses(&self.mesh, &rest, self.options.density);
