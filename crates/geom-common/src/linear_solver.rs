@@ -21,6 +21,7 @@ use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::llt::factor::{LltError, LltRegularization};
 use faer::perm::PermRef;
 use faer::sparse::SymbolicSparseColMatRef;
+use faer::sparse::linalg::amd;
 use faer::sparse::linalg::cholesky::{
     CholeskySymbolicParams, LltRef, SymbolicCholesky, SymbolicCholeskyRaw, SymmetricOrdering,
     factorize_symbolic_cholesky,
@@ -151,17 +152,21 @@ impl SparseCholesky {
                 }
             }
         }
+        // The AMD order alone (faer's symbolic analysis with AMD would also
+        // build the elimination tree and supernodes of the unpermuted matrix,
+        // which the analysis below redoes in the new order).
+        let (mut perm_fwd, mut perm_inv) = (vec![0usize; n], vec![0usize; n]);
+        let mut amd_stack =
+            MemBuffer::new(amd::order_maybe_unsorted_scratch::<usize>(n, row_idx.len()));
+        amd::order_maybe_unsorted(
+            &mut perm_fwd,
+            &mut perm_inv,
+            structure,
+            amd::Control::default(),
+            MemStack::new(&mut amd_stack),
+        )
+        .map_err(|e| Error::Symbolic(format!("{e:?}")))?;
         let params = CholeskySymbolicParams::default;
-        let amd =
-            factorize_symbolic_cholesky(structure, Side::Lower, SymmetricOrdering::Amd, params())
-                .map_err(|e| Error::Symbolic(format!("{e:?}")))?;
-        let (perm_fwd, perm_inv) = match amd.perm() {
-            Some(perm) => {
-                let (fwd, inv) = perm.arrays();
-                (fwd.to_vec(), inv.to_vec())
-            }
-            None => ((0..n).collect(), (0..n).collect()),
-        };
         // faer's symbolic analysis reads the upper triangle when it is given
         // the identity order.
         let (upper, _) = permuted(structure, &perm_fwd, &perm_inv, Side::Upper);
