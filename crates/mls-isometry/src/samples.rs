@@ -20,6 +20,15 @@ pub enum NeighbourhoodRule {
     Radius(f64),
     /// The mesh vertices within `k` edge hops (needs a mesh).
     MeshRing(usize),
+    /// The mesh vertices within `interior` edge hops, and within `boundary`
+    /// hops for a vertex on the mesh's boundary, whose ring the boundary cuts
+    /// (needs a mesh).
+    MeshRingBoundary {
+        /// Hops for interior vertices.
+        interior: usize,
+        /// Hops for boundary vertices.
+        boundary: usize,
+    },
 }
 
 /// The samples of a sheet, ready for the constraints and the dynamics.
@@ -119,7 +128,8 @@ impl Samples {
     ///
     /// # Errors
     /// [`IsometryError::InvalidParameter`] for [`NeighbourhoodRule::MeshRing`]
-    /// (no mesh) or non-positive parameters, and neighbourhood errors.
+    /// and [`NeighbourhoodRule::MeshRingBoundary`] (no mesh) or non-positive
+    /// parameters, and neighbourhood errors.
     pub fn from_point_cloud(
         points: &[Vector3<f64>],
         rule: NeighbourhoodRule,
@@ -255,15 +265,34 @@ fn neighbourhoods(
             crate::error::positive("radius", r)?;
             Neighborhoods::within_radius(points, r)?
         }
-        NeighbourhoodRule::MeshRing(k) => match mesh {
-            Some(mesh) => Neighborhoods::mesh_k_ring(mesh.topology(), k),
-            None => {
-                return Err(IsometryError::InvalidParameter {
-                    name: "mesh ring",
-                    value: k as f64,
-                    reason: "a point cloud has no mesh; use k-nearest or radius neighbourhoods",
-                });
+        NeighbourhoodRule::MeshRing(k) => {
+            Neighborhoods::mesh_k_ring(ring_mesh(mesh, k)?.topology(), k)
+        }
+        NeighbourhoodRule::MeshRingBoundary { interior, boundary } => {
+            let topology = ring_mesh(mesh, interior)?.topology();
+            let inner = Neighborhoods::mesh_k_ring(topology, interior);
+            let outer = Neighborhoods::mesh_k_ring(topology, boundary);
+            let mut on_boundary = vec![false; points.len()];
+            for &v in topology.boundary_loops().iter().flatten() {
+                on_boundary[v] = true;
             }
-        },
+            Neighborhoods::from_lists(
+                (0..points.len())
+                    .map(|i| {
+                        let rings = if on_boundary[i] { &outer } else { &inner };
+                        rings.neighbours(i).to_vec()
+                    })
+                    .collect(),
+            )
+        }
+    })
+}
+
+/// The mesh a ring rule needs; a point cloud has none.
+fn ring_mesh(mesh: Option<&TriMesh>, k: usize) -> Result<&TriMesh> {
+    mesh.ok_or(IsometryError::InvalidParameter {
+        name: "mesh ring",
+        value: k as f64,
+        reason: "a point cloud has no mesh; use k-nearest or radius neighbourhoods",
     })
 }

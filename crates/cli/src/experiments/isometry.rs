@@ -56,7 +56,17 @@ pub fn run(
 ) -> Result<Solved> {
     let m = &scene.material;
     let rule = match scene.sheet.neighbourhood {
-        Neighbourhood::Ring { k } => NeighbourhoodRule::MeshRing(k),
+        Neighbourhood::Ring {
+            k,
+            boundary_k: None,
+        } => NeighbourhoodRule::MeshRing(k),
+        Neighbourhood::Ring {
+            k,
+            boundary_k: Some(boundary),
+        } => NeighbourhoodRule::MeshRingBoundary {
+            interior: k,
+            boundary,
+        },
         Neighbourhood::Knn { k } => NeighbourhoodRule::KNearest(k),
         Neighbourhood::Radius { radius } => NeighbourhoodRule::Radius(radius),
     };

@@ -288,10 +288,14 @@ fn default_gravity() -> [f64; 3] {
 #[derive(Debug, Clone, Copy, Deserialize, Serialize)]
 #[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
 pub enum Neighbourhood {
-    /// Mesh vertices within `k` edge hops.
+    /// Mesh vertices within `k` edge hops (`boundary_k` for the vertices on
+    /// the mesh's boundary, if given).
     Ring {
         /// Hops.
         k: usize,
+        /// Hops for boundary vertices.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        boundary_k: Option<usize>,
     },
     /// The `k` nearest samples.
     Knn {
@@ -307,7 +311,10 @@ pub enum Neighbourhood {
 
 impl Default for Neighbourhood {
     fn default() -> Self {
-        Neighbourhood::Ring { k: 2 }
+        Neighbourhood::Ring {
+            k: 2,
+            boundary_k: None,
+        }
     }
 }
 
@@ -471,7 +478,12 @@ impl IsometryScene {
         check::positive("material.density", self.material.density)?;
         check::in_half_open("material.poisson", self.material.poisson, 0.0, 0.5)?;
         match self.sheet.neighbourhood {
-            Neighbourhood::Ring { k } => check::at_least("sheet.neighbourhood.k", k, 1)?,
+            Neighbourhood::Ring { k, boundary_k } => {
+                check::at_least("sheet.neighbourhood.k", k, 1)?;
+                if let Some(b) = boundary_k {
+                    check::at_least("sheet.neighbourhood.boundary_k", b, 1)?;
+                }
+            }
             Neighbourhood::Knn { k } => check::at_least("sheet.neighbourhood.k", k, 2)?,
             Neighbourhood::Radius { radius } => {
                 check::positive("sheet.neighbourhood.radius", radius)?
@@ -563,6 +575,41 @@ duration = 1e-2
         let scene: IsometryScene = crate::scene::typed(format!("{BASE}{extra}").parse()?)?;
         scene.check()?;
         Ok(scene)
+    }
+
+    #[test]
+    fn a_ring_neighbourhood_may_widen_on_the_boundary() {
+        let sheet = |n: &str| parse(&format!("[sheet]\nneighbourhood = {n}\n"));
+        assert!(matches!(
+            sheet("{ type = \"ring\", k = 1 }")
+                .unwrap()
+                .sheet
+                .neighbourhood,
+            Neighbourhood::Ring {
+                k: 1,
+                boundary_k: None
+            }
+        ));
+        assert!(matches!(
+            sheet("{ type = \"ring\", k = 1, boundary_k = 2 }")
+                .unwrap()
+                .sheet
+                .neighbourhood,
+            Neighbourhood::Ring {
+                k: 1,
+                boundary_k: Some(2)
+            }
+        ));
+        let err = format!(
+            "{:#}",
+            sheet("{ type = \"ring\", k = 1, boundary_k = 0 }").unwrap_err()
+        );
+        assert!(err.contains("sheet.neighbourhood.boundary_k"), "{err}");
+        let err = format!(
+            "{:#}",
+            sheet("{ type = \"knn\", k = 8, boundary_k = 2 }").unwrap_err()
+        );
+        assert!(err.contains("boundary_k"), "{err}");
     }
 
     #[test]

@@ -1,7 +1,7 @@
 //! Prescribed motions: moving pins and obstacles; calibrated rest
-//! coordinates of a curved rest state.
+//! coordinates of a curved rest state; the mesh-ring neighbourhood rules.
 
-use geom_common::generators::cylinder;
+use geom_common::generators::{self, cylinder};
 use geom_common::sdf::{Obstacle, SignedDistance};
 use geom_common::tangent_plane::plane_fit;
 use mls_isometry::constraints::max_violation;
@@ -275,4 +275,38 @@ fn calibrated_plane_fit_makes_a_curved_rest_state_isometric() {
     {
         assert!((a - b).norm() < 1e-12 * b.norm().max(1e-3), "{a} vs {b}");
     }
+}
+
+#[test]
+fn boundary_samples_can_take_a_wider_ring() {
+    // 1-rings inside, 2-rings on the boundary: each sample's neighbourhood
+    // is the k-ring of its kind, and a point cloud has no rings at all.
+    let mesh = generators::grid(1.0, 1.0, 6, 6, generators::DiagonalPattern::Alternating).unwrap();
+    let rule = NeighbourhoodRule::MeshRingBoundary {
+        interior: 1,
+        boundary: 2,
+    };
+    let mixed = Samples::from_mesh(&mesh, rule, 0.2).unwrap();
+    let ring = |k| Samples::from_mesh(&mesh, NeighbourhoodRule::MeshRing(k), 0.2).unwrap();
+    let (one, two) = (ring(1), ring(2));
+    let mut on_boundary = vec![false; mesh.num_vertices()];
+    for &v in mesh.topology().boundary_loops().iter().flatten() {
+        on_boundary[v] = true;
+    }
+    assert_eq!(on_boundary.iter().filter(|&&b| b).count(), 24);
+    for (i, &b) in on_boundary.iter().enumerate() {
+        let expected = if b { &two } else { &one };
+        assert_eq!(
+            mixed.neighbourhoods().neighbours(i),
+            expected.neighbourhoods().neighbours(i),
+            "sample {i}"
+        );
+    }
+    assert!(matches!(
+        Samples::from_point_cloud(mesh.positions(), rule, 1.0, 0.2),
+        Err(IsometryError::InvalidParameter {
+            name: "mesh ring",
+            ..
+        })
+    ));
 }
