@@ -275,24 +275,31 @@ fn a_pinned_sheet_falls_under_gravity_and_damping_dissipates() {
     );
 }
 
+/// The rest states from the flat disk `mesh` (w = 0) to the stereographic
+/// sphere of radius ¼ (w = 1), interpolated by `how`; h = 0.01, E = 1e5,
+/// ν = 0.3.
+fn sphere_ramp(mesh: &TriMesh, how: RestInterpolation) -> impl Fn(f64) -> ShellRestState {
+    let n = mesh.num_faces();
+    let start = RestForms::no_growth(mesh, NORMALS).unwrap();
+    let target = StereographicSphere { radius: 0.25 }
+        .rest_forms(mesh)
+        .unwrap();
+    move |w| {
+        start
+            .interpolate(&target, w, how)
+            .unwrap()
+            .into_rest_state(vec![0.01; n], vec![StVK::new(1e5, 0.3); n])
+            .unwrap()
+    }
+}
+
 /// The unit disk with `rings` rings grown into the sphere of radius ¼
 /// (thesis §2.7.1) by static continuation: `stages` static solves along the
 /// ramp from the flat disk's rest forms, each from the last. Returns the
 /// shape descriptors at the end.
 fn disk_to_sphere_static(rings: usize, how: RestInterpolation, stages: usize) -> DiskToSphereShape {
     let mesh = generators::disk(1.0, rings).unwrap();
-    let n = mesh.num_faces();
-    let start = RestForms::no_growth(&mesh, NORMALS).unwrap();
-    let target = StereographicSphere { radius: 0.25 }
-        .rest_forms(&mesh)
-        .unwrap();
-    let rest_at = |w: f64| {
-        start
-            .interpolate(&target, w, how)
-            .unwrap()
-            .into_rest_state(vec![0.01; n], vec![StVK::new(1e5, 0.3); n])
-            .unwrap()
-    };
+    let rest_at = sphere_ramp(&mesh, how);
     let options = ShellOptions {
         projection: geom_common::assembly::PsdProjection::Clamp(0.0),
         newton: geom_common::newton::NewtonOptions {
@@ -386,18 +393,7 @@ fn a_free_growing_shell_keeps_its_momentum_unless_its_masses_change() {
     // element Hessians keeps Σ m (x − x̃) at zero, so implicit Euler keeps
     // Σ m v at its initial zero to round-off.
     let mesh = generators::disk(1.0, 4).unwrap();
-    let n = mesh.num_faces();
-    let start = RestForms::no_growth(&mesh, NORMALS).unwrap();
-    let target = StereographicSphere { radius: 0.25 }
-        .rest_forms(&mesh)
-        .unwrap();
-    let rest_at = |w: f64| {
-        start
-            .interpolate(&target, w.min(1.0), RestInterpolation::Log)
-            .unwrap()
-            .into_rest_state(vec![0.01; n], vec![StVK::new(1e5, 0.3); n])
-            .unwrap()
-    };
+    let rest_at = sphere_ramp(&mesh, RestInterpolation::Log);
     let density = 1000.0;
     let options = ShellOptions {
         density,

@@ -154,13 +154,7 @@ fn energy_is_invariant_under_rigid_motions() {
     let x = deformed(&mesh, 5);
     let rotation = Rotation3::from_euler_angles(0.3, -1.1, 2.0);
     let shift = Vector3::new(0.7, -2.0, 5.0);
-    let moved: Vec<f64> = x
-        .chunks_exact(3)
-        .flat_map(|c| {
-            let p = rotation * Vector3::new(c[0], c[1], c[2]) + shift;
-            [p.x, p.y, p.z]
-        })
-        .collect();
+    let moved = super::rigidly_moved(&x, rotation, shift);
     for normals in NORMALS {
         let e0 = total_energy(&mesh, perturbed_rest(&mesh, 6), normals, &x);
         let e1 = total_energy(&mesh, perturbed_rest(&mesh, 6), normals, &moved);

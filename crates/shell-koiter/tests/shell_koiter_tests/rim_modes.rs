@@ -87,13 +87,7 @@ fn rim_modes_ignore_rigid_motions_and_vertex_labels() {
     // A rotation and a translation of the deformed shape.
     let rotation = Rotation3::from_scaled_axis(Vector3::new(0.3, -1.1, 0.7));
     let shift = Vector3::new(0.5, -0.2, 3.0);
-    let moved: Vec<f64> = x
-        .chunks_exact(3)
-        .flat_map(|c| {
-            let p = rotation * Vector3::new(c[0], c[1], c[2]) + shift;
-            [p.x, p.y, p.z]
-        })
-        .collect();
+    let moved = super::rigidly_moved(&x, rotation, shift);
     let rotated = Rim::outer(&mesh).unwrap().modes(&moved, 12).amplitudes;
 
     // The same mesh with its vertices numbered backwards (the rim's loop then

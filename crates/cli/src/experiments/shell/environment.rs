@@ -252,6 +252,22 @@ struct Sample {
     rim_amplitude: f64,
 }
 
+impl Sample {
+    /// The values in the order of the CSV and `series` columns.
+    fn row(&self) -> [f64; 8] {
+        [
+            self.time,
+            self.total,
+            self.top,
+            self.bottom,
+            self.mean_curvature,
+            self.height,
+            self.rim_mode,
+            self.rim_amplitude,
+        ]
+    }
+}
+
 /// Highest rim mode measured.
 const MAX_RIM_MODE: usize = 16;
 
@@ -360,18 +376,8 @@ impl EnvironmentLog {
             "time,total_{q},mean_{q}_top,mean_{q}_bottom,mean_curvature,height,rim_mode,rim_amplitude"
         )?;
         for s in &self.samples {
-            writeln!(
-                out,
-                "{:e},{:e},{:e},{:e},{:e},{:e},{},{:e}",
-                s.time,
-                s.total,
-                s.top,
-                s.bottom,
-                s.mean_curvature,
-                s.height,
-                s.rim_mode,
-                s.rim_amplitude
-            )?;
+            let row: Vec<String> = s.row().iter().map(|v| format!("{v:e}")).collect();
+            writeln!(out, "{}", row.join(","))?;
         }
         out.flush()?;
         Ok(())
@@ -401,19 +407,8 @@ impl EnvironmentLog {
             .iter()
             .step_by(stride)
             .chain(std::iter::once(last))
-            .map(|s| {
-                // Without a rim the last two are NaN, which JSON writes as null.
-                json!([
-                    s.time,
-                    s.total,
-                    s.top,
-                    s.bottom,
-                    s.mean_curvature,
-                    s.height,
-                    s.rim_mode,
-                    s.rim_amplitude
-                ])
-            })
+            // Without a rim the last two are NaN, which JSON writes as null.
+            .map(|s| json!(s.row()))
             .collect();
         json!({
             "quantity": self.name,
@@ -439,31 +434,24 @@ impl EnvironmentLog {
         if self.rim.is_none() {
             return Value::Null;
         }
-        let mut runs: Vec<(f64, f64, f64, f64)> = Vec::new();
-        let mut open = false;
-        for s in &self.samples {
-            let lobed = s.rim_amplitude > self.lift;
-            if !lobed {
-                open = false;
-                continue;
-            }
-            match runs.last_mut() {
-                Some(run) if open && run.0 == s.rim_mode => {
-                    run.2 = s.time;
-                    run.3 = run.3.max(s.rim_amplitude);
-                }
-                _ => runs.push((s.rim_mode, s.time, s.time, s.rim_amplitude)),
-            }
-            open = true;
-        }
+        let lobed = |s: &Sample| s.rim_amplitude > self.lift;
+        let runs: Vec<Value> = self
+            .samples
+            .chunk_by(|a, b| lobed(a) == lobed(b) && a.rim_mode == b.rim_mode)
+            .filter(|run| lobed(&run[0]))
+            .map(|run| {
+                let peak = run.iter().map(|s| s.rim_amplitude).fold(0.0, f64::max);
+                json!({
+                    "mode": run[0].rim_mode as usize,
+                    "from": run[0].time,
+                    "to": run[run.len() - 1].time,
+                    "peak_amplitude": peak,
+                })
+            })
+            .collect();
         json!({
             "lift_threshold": self.lift,
-            "runs": runs
-                .iter()
-                .map(|&(mode, from, to, amplitude)| {
-                    json!({ "mode": mode as usize, "from": from, "to": to, "peak_amplitude": amplitude })
-                })
-                .collect::<Vec<_>>(),
+            "runs": runs,
         })
     }
 }
