@@ -166,7 +166,6 @@ impl SparseCholesky {
             MemStack::new(&mut amd_stack),
         )
         .map_err(|e| Error::Symbolic(format!("{e:?}")))?;
-        let params = CholeskySymbolicParams::default;
         // faer's symbolic analysis reads the upper triangle when it is given
         // the identity order.
         let (upper, _) = permuted(structure, &perm_fwd, &perm_inv, Side::Upper);
@@ -174,7 +173,7 @@ impl SparseCholesky {
             upper.as_ref(),
             Side::Upper,
             SymmetricOrdering::Identity,
-            params(),
+            CholeskySymbolicParams::default(),
         )
         .map_err(|e| Error::Symbolic(format!("{e:?}")))?;
         let factor_side = match symbolic.raw() {

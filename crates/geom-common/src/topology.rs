@@ -172,6 +172,15 @@ impl MeshTopology {
         &self.boundary_loops
     }
 
+    /// Per vertex, whether it lies on a boundary loop.
+    pub fn boundary_vertices(&self) -> Vec<bool> {
+        let mut on_boundary = vec![false; self.num_vertices()];
+        for &v in self.boundary_loops.iter().flatten() {
+            on_boundary[v] = true;
+        }
+        on_boundary
+    }
+
     /// The faces containing vertex `v`, in increasing order.
     pub fn vertex_faces(&self, v: usize) -> &[usize] {
         &self.vertex_face_indices[self.vertex_face_offsets[v]..self.vertex_face_offsets[v + 1]]

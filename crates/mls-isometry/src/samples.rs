@@ -272,10 +272,7 @@ fn neighbourhoods(
             let topology = ring_mesh(mesh, interior)?.topology();
             let inner = Neighborhoods::mesh_k_ring(topology, interior);
             let outer = Neighborhoods::mesh_k_ring(topology, boundary);
-            let mut on_boundary = vec![false; points.len()];
-            for &v in topology.boundary_loops().iter().flatten() {
-                on_boundary[v] = true;
-            }
+            let on_boundary = topology.boundary_vertices();
             Neighborhoods::from_lists(
                 (0..points.len())
                     .map(|i| {

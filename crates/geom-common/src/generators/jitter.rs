@@ -49,10 +49,7 @@ pub fn jitter_interior(mesh: &TriMesh, amplitude: f64, seed: u64) -> Result<TriM
     }
     let topology = mesh.topology();
     let positions = mesh.positions();
-    let mut fixed = vec![false; mesh.num_vertices()];
-    for &v in topology.boundary_loops().iter().flatten() {
-        fixed[v] = true;
-    }
+    let fixed = topology.boundary_vertices();
 
     let mut rng = Pcg64::seed_from_u64(seed);
     let mut offsets = vec![Vector3::zeros(); mesh.num_vertices()];

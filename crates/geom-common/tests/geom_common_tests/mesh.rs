@@ -303,6 +303,12 @@ fn generated_annulus_boundary_loops() {
     assert!(outer.iter().all(|&v| (radius(v) - 1.0).abs() < 1e-14));
     assert!(loop_signed_area(&mesh, inner) < 0.0);
     assert!(loop_signed_area(&mesh, outer) > 0.0);
+    // Exactly the vertices of the two rims are boundary vertices.
+    let on_boundary = mesh.topology().boundary_vertices();
+    for (v, &b) in on_boundary.iter().enumerate() {
+        let rim = (radius(v) - 0.5).abs() < 1e-14 || (radius(v) - 1.0).abs() < 1e-14;
+        assert_eq!(b, rim, "vertex {v} at radius {}", radius(v));
+    }
 }
 
 #[test]

@@ -289,10 +289,7 @@ fn boundary_samples_can_take_a_wider_ring() {
     let mixed = Samples::from_mesh(&mesh, rule, 0.2).unwrap();
     let ring = |k| Samples::from_mesh(&mesh, NeighbourhoodRule::MeshRing(k), 0.2).unwrap();
     let (one, two) = (ring(1), ring(2));
-    let mut on_boundary = vec![false; mesh.num_vertices()];
-    for &v in mesh.topology().boundary_loops().iter().flatten() {
-        on_boundary[v] = true;
-    }
+    let on_boundary = mesh.topology().boundary_vertices();
     assert_eq!(on_boundary.iter().filter(|&&b| b).count(), 24);
     for (i, &b) in on_boundary.iter().enumerate() {
         let expected = if b { &two } else { &one };
