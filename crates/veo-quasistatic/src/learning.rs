@@ -893,10 +893,7 @@ impl<'s> Learner<'s> {
         if !factor_fits && let Some(two_level) = self.simulator.new_two_level()? {
             return Ok(FrameSolver::TwoLevel(Box::new(two_level)));
         }
-        let symbolic = match analysed {
-            Some(symbolic) => symbolic,
-            None => cholesky()?,
-        };
+        let symbolic = analysed.map_or_else(cholesky, Ok)?;
         Ok(FrameSolver::Factor(Box::new(symbolic)))
     }
 

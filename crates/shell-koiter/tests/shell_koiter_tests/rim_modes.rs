@@ -131,6 +131,8 @@ fn a_tilted_flat_annulus_has_no_lobes() {
         .flat_map(|p| [p.x, p.y, 0.4 * p.x - 0.1 * p.y + 0.01])
         .collect();
     let modes = Rim::outer(&mesh).unwrap().modes(&x, 12);
+    // The plane fit takes the tilt out; what is left is round-off of
+    // heights of order 0.01 m (about 1e-18 m).
     assert!(modes.amplitudes.iter().all(|&a| a < 1e-15), "{modes:?}");
 }
 
