@@ -271,6 +271,56 @@ fn disk_to_sphere_reports_a_sphere_of_the_target_radius() {
 }
 
 #[test]
+fn disk_to_sphere_with_only_the_metric_prescribed_flares_and_pays_bending() {
+    // `rest.second_form = "flat"`: ā of the sphere, b̄ = 0 (the thesis'
+    // reading). The sphere then costs the bending energy
+    // A (h³/6)(α + β)/R² (A the sphere's area over the unit disk), which the
+    // flared rim lowers. 8 rings, 10 stages, ‖∇E‖ < 1e-4: about 8 s.
+    // Measured: H·R = 1.112, bending 0.811 of the sphere's (0.967 at 40
+    // rings; with b̄ = ā/R it is 0.067 here and tends to 0), rim 5.2 % of R
+    // outside the fitted sphere (1.5 % at 40 rings, where b̄ = ā/R leaves
+    // 0.16 %).
+    let dir = tempfile::tempdir().unwrap();
+    let report = run_report(
+        &repo_root().join("scenes/disk_to_sphere.toml"),
+        dir.path(),
+        &["--record", "none"],
+        &[
+            "mesh.rings=8",
+            "rest.second_form=\"flat\"",
+            "solve.rest_ramp_steps=10",
+            "solve.gradient_tolerance=1e-4",
+            // The scene's values, set here because the bound uses them.
+            "rest.radius=0.25",
+            "material.thickness=0.01",
+            "material.young=1e5",
+            "material.poisson=0.3",
+        ],
+    );
+    assert_eq!(report["status"], "completed");
+    let a = &report["result"]["analysis"];
+    let (radius, h, young, poisson): (f64, f64, f64, f64) = (0.25, 0.01, 1e5, 0.3);
+    // Either side: a flat rest curvature does not choose one.
+    let h_r = a["interior_mean_curvature_times_radius"].as_f64().unwrap();
+    assert!((h_r.abs() - 1.0).abs() < 0.15, "H·R = {h_r}");
+    let rim = a["rim_deviation"].as_f64().unwrap();
+    assert!(0.0 < rim && rim < 0.1 * radius, "{rim}");
+
+    let alpha = young * poisson / (1.0 - poisson * poisson);
+    let beta = young / (2.0 * (1.0 + poisson));
+    let r2 = radius * radius;
+    let area = 4.0 * std::f64::consts::PI * r2 / (r2 + 1.0);
+    let sphere = area * h.powi(3) / 6.0 * (alpha + beta) / r2;
+    let bending = report["result"]["solver"]["final"]["bending_energy"]
+        .as_f64()
+        .unwrap();
+    assert!(
+        (0.75..1.0).contains(&(bending / sphere)),
+        "bending {bending} against the sphere's {sphere}"
+    );
+}
+
+#[test]
 fn formulation_ramp_and_halving_keys_are_checked() {
     let scene = repo_root().join("scenes").join("disk_to_sphere.toml");
     let path = scene.to_str().unwrap();

@@ -7,7 +7,9 @@
 //! RINGS STAGES [GRADIENT_TOL]` or `… -- dynamic RINGS VISCOSITY DT DURATION HALVINGS
 //! RAMP_TIME [SWITCH_TIME VISCOSITY_AFTER]` (a damping schedule: the
 //! viscosity changes at SWITCH_TIME) prints one JSON line per stage or per 0.05 s of simulated time,
-//! then the descriptors. Material and solver settings are the scene's
+//! then the descriptors. A last argument `flat` prescribes the metric only
+//! (b̄ = 0, [`StereographicSphere::metric_rest_forms`]) and starts from the
+//! flat disk perturbed by 1e-4 of the mean edge length, as the scenes do. Material and solver settings are the scene's
 //! (h = 0.01, E = 1e5, ν = 0.3, ρ = 1000, PSD projection, ‖∇‖ < 1e-6, at most
 //! 300 Newton iterations).
 
@@ -32,13 +34,22 @@ fn arg<T: std::str::FromStr>(args: &[String], i: usize, name: &str) -> T {
 }
 
 fn main() -> shell_koiter::Result<()> {
-    let args: Vec<String> = std::env::args().skip(1).collect();
+    let mut args: Vec<String> = std::env::args().skip(1).collect();
+    let flat = args.last().is_some_and(|a| a == "flat");
+    if flat {
+        args.pop();
+    }
     let mode = args.first().map(String::as_str).unwrap_or("static");
     let rings: usize = arg(&args, 1, "RINGS");
     let mesh = generators::disk(1.0, rings)?;
     let n = mesh.num_faces();
     let start = RestForms::no_growth(&mesh, NORMALS)?;
-    let target = StereographicSphere { radius: 0.25 }.rest_forms(&mesh)?;
+    let sphere = StereographicSphere { radius: 0.25 };
+    let target = if flat {
+        sphere.metric_rest_forms(&mesh)?
+    } else {
+        sphere.rest_forms(&mesh)?
+    };
     let rest_at = |w: f64| {
         start
             .interpolate(&target, w.clamp(0.0, 1.0), RestInterpolation::Log)?
@@ -61,8 +72,8 @@ fn main() -> shell_koiter::Result<()> {
         options.max_step_halvings = arg(&args, 5, "HALVINGS");
     }
     let energy = KoiterShell::new(&mesh, rest_at(0.0)?, NORMALS);
-    let mut sim =
-        ShellSimulation::try_new(mesh.clone(), energy, mesh.flat_positions(), &[], options)?;
+    let initial = generators::perturb_along_normals(&mesh, if flat { 1e-4 } else { 0.0 }, 0);
+    let mut sim = ShellSimulation::try_new(mesh.clone(), energy, initial, &[], options)?;
     let clock = Instant::now();
     let positions = |sim: &ShellSimulation| -> Vec<Vector3<f64>> {
         sim.positions()

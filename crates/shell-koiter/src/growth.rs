@@ -423,6 +423,14 @@ impl StereographicSphere {
     pub fn rest_forms(&self, mesh: &TriMesh) -> Result<RestForms> {
         pullback(mesh, |p| self.metric_xy(p), |p| self.curvature_xy(p))
     }
+
+    /// The same metric with a flat rest curvature, b̄ = 0: the reading of
+    /// thesis §2.7.1 in which only ā is set "per the conformal factor". The
+    /// sphere then minimises the stretching term alone and costs bending,
+    /// which the rim lowers by flaring outward, as the thesis describes.
+    pub fn metric_rest_forms(&self, mesh: &TriMesh) -> Result<RestForms> {
+        pullback(mesh, |p| self.metric_xy(p), zero_xy)
+    }
 }
 
 /// A radially varying rest metric of constant Gaussian curvature K on a flat

@@ -21,9 +21,8 @@ use std::path::Path;
 use anyhow::{Context, Result};
 use geom_common::alignment::aligned_distances;
 use geom_common::newton::NewtonOptions;
-use geom_common::{TriMesh, io};
+use geom_common::{TriMesh, generators, io};
 use nalgebra::{Vector2, Vector3};
-use rand::{Rng, SeedableRng};
 use serde_json::{Value, json};
 use shell_koiter::disk_to_sphere::DiskToSphereShape;
 use shell_koiter::dynamics::{ShellOptions, ShellSimulation, StepReport};
@@ -36,7 +35,7 @@ use crate::progress::Progress;
 use crate::recording::{Interrupt, MESH_PATH, Recording};
 use crate::scene::MeshSource;
 use crate::scene::ShellScene;
-use crate::scene::shell::{RestSpec, SolveMode};
+use crate::scene::shell::{RestSpec, SolveMode, SphereSecondForm};
 
 /// Default symmetry-breaking amplitude for rest-flat shells, relative to the
 /// mean edge length (thesis §2.5, "Symmetry-Breaking").
@@ -103,7 +102,7 @@ pub fn run(
             .solve
             .perturbation
             .unwrap_or(if flat_rest { FLAT_PERTURBATION } else { 0.0 });
-    let initial = perturbed(&mesh, amplitude, scene.solve.seed);
+    let initial = generators::perturb_along_normals(&mesh, amplitude, scene.solve.seed);
     let (projection, indefinite) = scene.solve.hessian_projection();
     let options = ShellOptions {
         density: m.density,
@@ -406,47 +405,22 @@ fn rest_forms(scene: &ShellScene, mesh: &TriMesh) -> Result<RestForms> {
             growth::identity_xy,
             growth::cylinder_curvature_xy(*curvature, Vector2::from(*direction)),
         )?,
-        RestSpec::Sphere { radius } => StereographicSphere { radius: *radius }.rest_forms(mesh)?,
+        RestSpec::Sphere {
+            radius,
+            second_form,
+        } => {
+            let sphere = StereographicSphere { radius: *radius };
+            match second_form {
+                SphereSecondForm::Sphere => sphere.rest_forms(mesh)?,
+                SphereSecondForm::Flat => sphere.metric_rest_forms(mesh)?,
+            }
+        }
         RestSpec::Radial { gaussian_curvature } => RadialMetric {
             gaussian_curvature: *gaussian_curvature,
         }
         .rest_forms(mesh)?,
         RestSpec::File { path } => RestForms::read_json(path, mesh.num_faces())?,
     })
-}
-
-/// Initial positions with a seeded random offset along the vertex normals of
-/// at most `amplitude` times the mean edge length.
-fn perturbed(mesh: &TriMesh, amplitude: f64, seed: u64) -> Vec<f64> {
-    let mut x = mesh.flat_positions();
-    if amplitude == 0.0 {
-        return x;
-    }
-    let p = mesh.positions();
-    let edges = mesh.topology().edges();
-    let mean_edge = edges
-        .iter()
-        .map(|&[a, b]| (p[a] - p[b]).norm())
-        .sum::<f64>()
-        / edges.len() as f64;
-    let mut normals = vec![Vector3::zeros(); p.len()];
-    for (f, face) in mesh.faces().iter().enumerate() {
-        let n = mesh.face_area_normal(f);
-        for &v in face {
-            normals[v] += n;
-        }
-    }
-    let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
-    for (v, n) in normals.iter().enumerate() {
-        let Some(n) = n.try_normalize(0.0) else {
-            continue;
-        };
-        let offset = n * (amplitude * mean_edge * rng.random_range(-1.0..1.0));
-        for d in 0..3 {
-            x[3 * v + d] += offset[d];
-        }
-    }
-    x
 }
 
 /// Writes `mesh` at positions `x` to `path` and returns it.
@@ -495,7 +469,7 @@ fn analysis(scene: &ShellScene, rest: &TriMesh, deformed: &TriMesh) -> Value {
             let (rms, max) = aligned_distances(deformed.positions(), &exact);
             json!({ "exact": "cylinder", "radius": radius, "rms_distance": rms, "max_distance": max })
         }
-        RestSpec::Sphere { radius } => {
+        RestSpec::Sphere { radius, .. } => {
             // Interior (rest radius < ½ rim) against 1/R, and the rim against
             // the sphere fitted to the interior; bands follow a ring mesh.
             let bands = match &scene.mesh {

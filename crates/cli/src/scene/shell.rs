@@ -133,10 +133,13 @@ pub enum RestSpec {
         direction: [f64; 2],
     },
     /// The stereographic metric of a sphere of radius R on a flat disk, with
-    /// b̄ = ā/R: the disk grows into the sphere.
+    /// b̄ = ā/R (or b̄ = 0): the disk grows into the sphere.
     Sphere {
         /// Sphere radius R.
         radius: f64,
+        /// The rest curvature b̄.
+        #[serde(default)]
+        second_form: SphereSecondForm,
     },
     /// The radial metric dρ² + φ(ρ)² dθ² of constant Gaussian curvature K
     /// on a flat disk centred at the origin, b̄ = 0 (Sharon–Efrati).
@@ -149,6 +152,18 @@ pub enum RestSpec {
         /// Path, relative to the scene file.
         path: PathBuf,
     },
+}
+
+/// `rest.second_form` of a `sphere` rest state.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SphereSecondForm {
+    /// b̄ = ā/R, the sphere's own: it has zero energy.
+    #[default]
+    Sphere,
+    /// b̄ = 0: only the metric is prescribed (thesis §2.7.1), and the sphere
+    /// costs bending energy.
+    Flat,
 }
 
 /// `shape_operator`: how b is discretised (see `shell_koiter::ShapeOperator`).
@@ -357,7 +372,7 @@ impl ShellScene {
                     bail!("key `rest.direction` = {direction:?}: must be a non-zero vector");
                 }
             }
-            RestSpec::Sphere { radius } => check::positive("rest.radius", *radius)?,
+            RestSpec::Sphere { radius, .. } => check::positive("rest.radius", *radius)?,
             RestSpec::Radial { gaussian_curvature } => {
                 if !gaussian_curvature.is_finite() {
                     bail!("key `rest.gaussian_curvature` = {gaussian_curvature}: must be finite");
@@ -572,6 +587,29 @@ density = 100.0
             err("[ground]\nstiffness = 1.0\nnormal = [0.0, 0.0, 0.0]\n").contains("ground.normal")
         );
         assert!(err("[ground]\nheight = 1.0\n").contains("stiffness"));
+    }
+
+    #[test]
+    fn the_sphere_rest_curvature_defaults_to_the_spheres_own() {
+        let second_form = |extra: &str| {
+            parse(&format!(
+                "[rest]\ntype = \"sphere\"\nradius = 0.25\n{extra}"
+            ))
+            .map(|scene| match scene.rest {
+                RestSpec::Sphere { second_form, .. } => second_form,
+                other => panic!("not a sphere: {other:?}"),
+            })
+        };
+        assert_eq!(second_form("").unwrap(), SphereSecondForm::Sphere);
+        assert_eq!(
+            second_form("second_form = \"flat\"").unwrap(),
+            SphereSecondForm::Flat
+        );
+        let err = format!(
+            "{:#}",
+            second_form("second_form = \"cylinder\"").unwrap_err()
+        );
+        assert!(err.contains("unknown variant `cylinder`"), "{err}");
     }
 
     #[test]

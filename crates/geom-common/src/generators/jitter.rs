@@ -1,4 +1,5 @@
-//! Seeded perturbation of interior vertices.
+//! Seeded perturbations of a mesh's vertices: in the tangent plane (interior
+//! vertices) or along the normals (symmetry breaking of flat shells).
 
 use std::f64::consts::TAU;
 
@@ -114,6 +115,46 @@ pub fn jitter_interior(mesh: &TriMesh, amplitude: f64, seed: u64) -> Result<TriM
             }
         }
     }
+}
+/// The flat positions of `mesh` with every vertex moved along its
+/// area-weighted normal by a seeded random offset of at most `amplitude`
+/// times the mean edge length: the small perturbation that breaks the
+/// symmetry of a shell that is flat at rest (thesis §2.5).
+///
+/// The offset of vertex `v` is `amplitude · ℓ̄ · u n̂_v`, `ℓ̄` the mean edge
+/// length and `u` uniform in [−1, 1), drawn from [`Pcg64`] seeded with
+/// `seed` in vertex order; vertices without a normal (unreferenced) stay and
+/// draw nothing. `amplitude = 0` returns the positions unchanged.
+pub fn perturb_along_normals(mesh: &TriMesh, amplitude: f64, seed: u64) -> Vec<f64> {
+    let mut x = mesh.flat_positions();
+    if amplitude == 0.0 {
+        return x;
+    }
+    let p = mesh.positions();
+    let edges = mesh.topology().edges();
+    let mean_edge = edges
+        .iter()
+        .map(|&[a, b]| (p[a] - p[b]).norm())
+        .sum::<f64>()
+        / edges.len() as f64;
+    let mut normals = vec![Vector3::zeros(); p.len()];
+    for (f, face) in mesh.faces().iter().enumerate() {
+        let n = mesh.face_area_normal(f);
+        for &v in face {
+            normals[v] += n;
+        }
+    }
+    let mut rng = Pcg64::seed_from_u64(seed);
+    for (v, n) in normals.iter().enumerate() {
+        let Some(n) = n.try_normalize(0.0) else {
+            continue;
+        };
+        let offset = n * (amplitude * mean_edge * rng.random_range(-1.0..1.0));
+        for d in 0..3 {
+            x[3 * v + d] += offset[d];
+        }
+    }
+    x
 }
 
 /// An orthonormal basis of the plane normal to `normal`, or `None` if it

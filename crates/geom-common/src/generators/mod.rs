@@ -1,5 +1,5 @@
 //! Deterministic mesh generators with resolution parameters, and seeded
-//! jitter of interior vertices.
+//! perturbations of their vertices.
 //!
 //! Every generator returns a validated [`TriMesh`] (built by
 //! [`TriMesh::try_new`]) and rejects unusable parameters with
@@ -27,7 +27,7 @@ pub use cylinder::cylinder;
 pub use disk::{annulus, disk, half_annulus};
 pub use grid::{DiagonalPattern, grid};
 pub use icosphere::icosphere;
-pub use jitter::{MIN_AREA_FRACTION, jitter_interior};
+pub use jitter::{MIN_AREA_FRACTION, jitter_interior, perturb_along_normals};
 
 #[cfg(doc)]
 use crate::TriMesh;

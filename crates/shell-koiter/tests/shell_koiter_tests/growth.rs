@@ -311,6 +311,20 @@ fn disk_to_sphere_rest_forms() {
     assert!((3.5..5.0).contains(&ratio), "convergence ratio {ratio}");
 }
 
+#[test]
+fn the_metric_only_sphere_keeps_the_metric_and_flattens_the_curvature() {
+    let mesh = disk(1.0, 6).unwrap();
+    let sphere = StereographicSphere { radius: 0.25 };
+    let full = sphere.rest_forms(&mesh).unwrap();
+    let metric = sphere.metric_rest_forms(&mesh).unwrap();
+    assert_eq!(metric.a_bar(), full.a_bar());
+    assert!(metric.b_bar().iter().all(|b| *b == Matrix2::zeros()));
+    // The full forms' curvature is b̄ = ā/R, never zero.
+    for (b, a) in full.b_bar().iter().zip(full.a_bar()) {
+        assert!((b - a * 4.0).norm() <= 1e-12 * b.norm() && b.norm() > 0.0);
+    }
+}
+
 // ----- linear and bilayer swelling -------------------------------------------
 
 #[test]
