@@ -5,6 +5,7 @@ use std::f64::consts::PI;
 
 use geom_common::generators::{
     DiagonalPattern, annulus, cylinder, disk, grid, half_annulus, icosphere, jitter_interior,
+    perturb_along_normals,
 };
 use geom_common::{Error, TriMesh};
 use nalgebra::Vector3;
@@ -632,4 +633,28 @@ fn jitter_rejects_bad_amplitudes() {
     for amplitude in [-0.1, 1.0, 2.0, f64::NAN, f64::INFINITY] {
         assert_invalid_parameter(jitter_interior(&mesh, amplitude, 0), "amplitude");
     }
+}
+
+#[test]
+fn normal_perturbation_of_a_flat_disk_moves_vertices_only_out_of_its_plane() {
+    let mesh = disk(1.0, 6).unwrap();
+    let topology = mesh.topology();
+    let p = mesh.positions();
+    let mean_edge = topology
+        .edges()
+        .iter()
+        .map(|&[a, b]| (p[a] - p[b]).norm())
+        .sum::<f64>()
+        / topology.edges().len() as f64;
+    let x = perturb_along_normals(&mesh, 1e-2, 5);
+    let mut moved = 0;
+    for (v, q) in x.chunks_exact(3).enumerate() {
+        assert_eq!((q[0], q[1]), (p[v].x, p[v].y));
+        assert!(q[2].abs() < 1e-2 * mean_edge);
+        moved += usize::from(q[2] != 0.0);
+    }
+    assert!(moved > mesh.num_vertices() / 2, "{moved}");
+    assert_eq!(x, perturb_along_normals(&mesh, 1e-2, 5));
+    assert_ne!(x, perturb_along_normals(&mesh, 1e-2, 6));
+    assert_eq!(perturb_along_normals(&mesh, 0.0, 5), mesh.flat_positions());
 }
