@@ -33,7 +33,7 @@
 
 use geom_common::TriMesh;
 use geom_common::assembly::{Assembler, ElementEnergy, HessianPattern, PsdProjection};
-use geom_common::newton::{NewtonOptions, NewtonReport, Objective};
+use geom_common::newton::{Convergence, NewtonOptions, NewtonReport, Objective};
 use nalgebra::{DMatrixViewMut, Matrix2, Vector3};
 
 use crate::error::{Result, ShellError};
@@ -439,7 +439,17 @@ impl ShellSimulation {
             assembler: &mut self.assembler,
             projection: self.options.projection,
         };
-        self.minimizer.minimize(&mut objective, x, newton)
+        let report = self.minimizer.minimize(&mut objective, x, newton)?;
+        let tolerance =
+            newton.threshold_from_start(report.history.first().map_or(0.0, |r| r.gradient_norm));
+        if report.converged == Convergence::StepSize && report.gradient_norm > tolerance {
+            return Err(ShellError::Stalled {
+                iterations: report.iterations,
+                gradient_norm: report.gradient_norm,
+                tolerance,
+            });
+        }
+        Ok(report)
     }
 
     /// Sets the damping energy for a step of length `dt` from the current

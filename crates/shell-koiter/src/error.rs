@@ -114,6 +114,21 @@ pub enum ShellError {
     /// A closed mesh has no boundary loop, so no rim to measure.
     #[error("the mesh has no boundary loop, so it has no rim")]
     NoBoundary,
+    /// Newton's steps fell below its step tolerance while the gradient was
+    /// still above the gradient tolerance: a stall, not a solution (its
+    /// residual force would change the momentum).
+    #[error(
+        "Newton stalled after {iterations} iterations: its steps became negligible \
+         at gradient norm {gradient_norm:e} (tolerance {tolerance:e})"
+    )]
+    Stalled {
+        /// Iterations done.
+        iterations: usize,
+        /// Gradient norm where it stalled.
+        gradient_norm: f64,
+        /// The gradient tolerance of the solve.
+        tolerance: f64,
+    },
     /// L-BFGS reached its iteration limit.
     #[error(
         "L-BFGS did not converge in {iterations} iterations \
@@ -151,7 +166,10 @@ impl ShellError {
     pub fn is_solver_failure(&self) -> bool {
         matches!(
             self,
-            Self::Geom(_) | Self::LbfgsNotConverged { .. } | Self::LbfgsLineSearchFailed { .. }
+            Self::Geom(_)
+                | Self::Stalled { .. }
+                | Self::LbfgsNotConverged { .. }
+                | Self::LbfgsLineSearchFailed { .. }
         )
     }
 }

@@ -446,3 +446,48 @@ fn a_free_growing_shell_keeps_its_momentum_unless_its_masses_change() {
     // dynamic disk_to_sphere runs, docs/shell.md).
     assert!(drift > 1e-8, "{drift:e}");
 }
+
+#[test]
+fn a_newton_stall_is_a_named_failure_not_an_accepted_step() {
+    // A step tolerance so large that the first accepted Newton step counts
+    // as negligible: Newton then stops on the step size while the gradient
+    // is still far above its tolerance. The step must not be accepted (its
+    // residual force would change the momentum); it is
+    // `ShellError::Stalled`, a solver failure that the step halvings retry,
+    // and the state stays where it was.
+    let mesh = generators::disk(1.0, 3).unwrap();
+    let rest_at = sphere_ramp(&mesh, RestInterpolation::Log);
+    let sim = |step_tolerance: f64, halvings: usize| {
+        let options = ShellOptions {
+            newton: geom_common::newton::NewtonOptions {
+                step_tolerance,
+                ..ShellOptions::default().newton
+            },
+            max_step_halvings: halvings,
+            ..ShellOptions::default()
+        };
+        let energy = KoiterShell::new(&mesh, rest_at(0.5), NORMALS);
+        ShellSimulation::try_new(mesh.clone(), energy, mesh.flat_positions(), &[], options).unwrap()
+    };
+    for halvings in [0, 2] {
+        let mut sim = sim(1e3, halvings);
+        match sim.step(1e-3) {
+            Err(shell_koiter::ShellError::Stalled {
+                iterations,
+                gradient_norm,
+                tolerance,
+            }) => {
+                assert!(iterations >= 1 && gradient_norm > tolerance);
+            }
+            other => panic!("expected a stall, got {other:?}"),
+        }
+        assert_eq!(sim.time(), 0.0);
+        assert_eq!(sim.positions(), &mesh.flat_positions()[..]);
+        assert!(sim.velocities().iter().all(|&v| v == 0.0));
+    }
+    // With the default step tolerance the same step converges.
+    let report = sim(ShellOptions::default().newton.step_tolerance, 0)
+        .step(1e-3)
+        .unwrap();
+    assert!(report.newton.iterations >= 1);
+}
