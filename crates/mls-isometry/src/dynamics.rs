@@ -611,9 +611,11 @@ impl Simulation {
         x0
     }
 
-    /// One time step: the unconstrained step, the projection, and
-    /// `v = (x − xₙ)/Δt`, projected onto the isometry constraints' tangent
-    /// space when [`ProjectionOptions::velocity_projection`] is on, without
+    /// One time step: the unconstrained step x₀, the projection, and
+    /// `v = (x − xₙ)/Δt` (or `(x₀ − xₙ)/Δt` with
+    /// [`ProjectionOptions::post_stabilisation`]), projected onto the isometry
+    /// constraints' tangent space when
+    /// [`ProjectionOptions::velocity_projection`] is on, without
     /// the normal velocity away from an obstacle of the samples in contact
     /// (inelastic contact).
     ///
@@ -637,11 +639,19 @@ impl Simulation {
             self.move_obstacles();
         }
         let mut x = self.unconstrained_step();
-        let projection = self.project(&mut x)?;
-        for ((v, new), old) in self.v.iter_mut().zip(&x).zip(&self.x) {
-            *v = (new - old) / dt;
+        let post_stabilised = self.options.projection.post_stabilisation;
+        if post_stabilised {
+            for ((v, new), old) in self.v.iter_mut().zip(&x).zip(&self.x) {
+                *v = (new - old) / dt;
+            }
         }
-        let velocity = if self.options.projection.velocity_projection {
+        let projection = self.project(&mut x)?;
+        if !post_stabilised {
+            for ((v, new), old) in self.v.iter_mut().zip(&x).zip(&self.x) {
+                *v = (new - old) / dt;
+            }
+        }
+        let velocity = if self.options.projection.velocity_projection || post_stabilised {
             self.project_velocity(&x)?
         } else {
             ProjectionStats::default()

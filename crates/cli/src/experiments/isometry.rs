@@ -123,6 +123,7 @@ pub fn run(
             geometric_stiffness: p.geometric_stiffness,
             fallback: p.fallback,
             velocity_projection: p.velocity_projection,
+            post_stabilisation: p.post_stabilisation,
             accept_stalled: p.accept_stalled,
             ..ProjectionOptions::default()
         },

@@ -427,6 +427,12 @@ pub struct Projection {
     /// after each step ([`mls_isometry::Projector::project_velocity`]).
     #[serde(default)]
     pub velocity_projection: bool,
+    /// Post-stabilisation: project the unconstrained step's velocity, so
+    /// that the projection's position corrections add none
+    /// ([`mls_isometry::ProjectionOptions::post_stabilisation`]; implies the
+    /// velocity projection).
+    #[serde(default)]
+    pub post_stabilisation: bool,
     /// A step whose projection stops above the tolerance is kept (and
     /// counted in `result.solver.stalled_steps`) when its violation is at
     /// most this multiple (≥ 1) of the tolerance; beyond it the run stops.
@@ -450,6 +456,7 @@ impl Default for Projection {
             geometric_stiffness: false,
             fallback: true,
             velocity_projection: false,
+            post_stabilisation: false,
             accept_stalled: default_accept_stalled(),
         }
     }
@@ -699,5 +706,13 @@ duration = 1e-2
         assert!(on.projection.velocity_projection);
         let err = format!("{:#}", projection("velocity_projection = 1").unwrap_err());
         assert!(err.contains("velocity_projection"), "{err}");
+        assert!(!projection("").unwrap().projection.post_stabilisation);
+        let post = projection("post_stabilisation = true").unwrap();
+        assert!(post.projection.post_stabilisation);
+        let err = format!(
+            "{:#}",
+            projection("post_stabilisation = \"yes\"").unwrap_err()
+        );
+        assert!(err.contains("post_stabilisation"), "{err}");
     }
 }

@@ -103,6 +103,15 @@ pub struct ProjectionOptions {
     /// is, so the projection removes velocities that depend on the sampling
     /// (docs/isometry.md, "Velocity projection").
     pub velocity_projection: bool,
+    /// Post-stabilisation (Cline and Pai 2003): the velocity that is
+    /// projected is the unconstrained step's, `(x₀ − xₙ)/Δt`, instead of
+    /// `(x − xₙ)/Δt`, so that the position corrections of the projection
+    /// move the samples without entering their velocity. Implies
+    /// [`Self::velocity_projection`] (default off). A correction of a
+    /// residual left in the tolerance band then adds no kinetic energy;
+    /// the price is that the constraint forces of the step act on the
+    /// velocity only through the projection.
+    pub post_stabilisation: bool,
     /// A projection that stops above the tolerance, after Fast Projections
     /// and (when on) the fallback, is accepted as not converged
     /// ([`ProjectionStats::converged`] false) when its violation is at most
@@ -128,6 +137,7 @@ impl Default for ProjectionOptions {
             max_solver_iterations: 20,
             solver_tolerance: 1e-3,
             velocity_projection: false,
+            post_stabilisation: false,
             accept_stalled: 1.5,
         }
     }

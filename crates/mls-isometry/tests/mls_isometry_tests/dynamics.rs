@@ -373,3 +373,76 @@ fn velocity_projection_removes_exactly_the_normal_velocity() {
         }
     }
 }
+
+#[test]
+fn post_stabilisation_keeps_position_corrections_out_of_the_velocity() {
+    // A bent sheet pushed off the constraints (deviator pair), with no
+    // gravity and no bending: the unconstrained step stays where the sheet
+    // is, and the projection moves it back onto the constraints. Taken as
+    // v = (x − xₙ)/Δt that correction becomes velocity, and the velocity
+    // projection keeps its tangential part. Post-stabilisation projects the
+    // unconstrained step's velocity instead: from rest it stays exactly at
+    // rest (to round-off), with the same positions; from a random velocity it is the
+    // tangential part of that velocity at the new positions (J v = 0).
+    let mesh = sheet(1.0, 6, 0.3, 2);
+    let (samples, c) = mls(&mesh, 1);
+    let c = c.with_form(mls_isometry::IsometryForm::TraceDeviator);
+    let m = samples.masses().to_vec();
+    let start = perturbed(&onto_cylinder(samples.rest_positions(), 0.6), 0.01, 4);
+    let kinetic = |v: &[Vector3<f64>]| -> f64 {
+        v.iter()
+            .zip(&m)
+            .map(|(v, m)| 0.5 * m * v.norm_squared())
+            .sum()
+    };
+    let step = |velocity_projection: bool, post_stabilisation: bool, v0: Vec<Vector3<f64>>| {
+        let options = StepOptions {
+            gravity: Vector3::zeros(),
+            projection: ProjectionOptions {
+                tolerance: 1e-3,
+                velocity_projection,
+                post_stabilisation,
+                ..ProjectionOptions::default()
+            },
+            ..StepOptions::default()
+        };
+        let mut sim = Simulation::new(
+            start.clone(),
+            m.clone(),
+            Box::new(c.clone()),
+            None,
+            &[],
+            options,
+        )
+        .unwrap();
+        sim.set_velocities(v0).unwrap();
+        let stats = sim.step().unwrap();
+        assert!(
+            stats.projection.iterations >= 1,
+            "the projection moved the sheet"
+        );
+        (sim.positions().to_vec(), sim.velocities().to_vec())
+    };
+    let rest = vec![Vector3::zeros(); start.len()];
+    let (x_thesis, v_thesis) = step(false, false, rest.clone());
+    let (_, v_projected) = step(true, false, rest.clone());
+    let (x_post, v_post) = step(false, true, rest.clone());
+    assert_eq!(x_post, x_thesis);
+    assert!(kinetic(&v_thesis) > 0.0 && kinetic(&v_projected) > 0.0);
+    // At rest up to the round-off of the unconstrained solve M x₀ = M xₙ.
+    let fastest = |v: &[Vector3<f64>]| v.iter().map(|v| v.norm()).fold(0.0, f64::max);
+    assert!(
+        fastest(&v_post) < 1e-9 * fastest(&v_projected),
+        "{:e} against {:e}",
+        fastest(&v_post),
+        fastest(&v_projected)
+    );
+
+    let v0 = perturbed(&rest, 1.0, 9);
+    let (x, v) = step(false, true, v0.clone());
+    let rate = |v: &[Vector3<f64>]| {
+        (dense_jacobian(&c, &x) * nalgebra::DVector::from_vec(flatten(v))).norm()
+    };
+    assert!(rate(&v) < 1e-8 * rate(&v0), "{} of {}", rate(&v), rate(&v0));
+    assert!(kinetic(&v) < kinetic(&v0));
+}
