@@ -640,16 +640,11 @@ impl Simulation {
         }
         let mut x = self.unconstrained_step();
         let post_stabilised = self.options.projection.post_stabilisation;
-        if post_stabilised {
-            for ((v, new), old) in self.v.iter_mut().zip(&x).zip(&self.x) {
-                *v = (new - old) / dt;
-            }
-        }
+        let unconstrained = post_stabilised.then(|| x.clone());
         let projection = self.project(&mut x)?;
-        if !post_stabilised {
-            for ((v, new), old) in self.v.iter_mut().zip(&x).zip(&self.x) {
-                *v = (new - old) / dt;
-            }
+        let moved_to = unconstrained.as_deref().unwrap_or(&x);
+        for ((v, new), old) in self.v.iter_mut().zip(moved_to).zip(&self.x) {
+            *v = (new - old) / dt;
         }
         let velocity = if self.options.projection.velocity_projection || post_stabilised {
             self.project_velocity(&x)?

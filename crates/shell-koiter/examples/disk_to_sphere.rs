@@ -9,9 +9,11 @@
 //! viscosity changes at SWITCH_TIME) prints one JSON line per stage or per 0.05 s of simulated time,
 //! then the descriptors. A last argument `flat` prescribes the metric only
 //! (b̄ = 0, [`StereographicSphere::metric_rest_forms`]) and starts from the
-//! flat disk perturbed by 1e-4 of the mean edge length, as the scenes do. Material and solver settings are the scene's
-//! (h = 0.01, E = 1e5, ν = 0.3, ρ = 1000, PSD projection, ‖∇‖ < 1e-6, at most
-//! 300 Newton iterations).
+//! flat disk perturbed by 1e-4 of the mean edge length, as the scenes do.
+//! Material and solver settings are the scene's (h = 0.01, E = 1e5,
+//! ν = 0.3, ρ = 1000, ‖∇‖ < 1e-6, at most 300 Newton iterations), except
+//! that every element Hessian is PSD-projected where the scene projects
+//! only when the exact one is indefinite.
 
 use std::time::Instant;
 

@@ -116,6 +116,7 @@ pub fn jitter_interior(mesh: &TriMesh, amplitude: f64, seed: u64) -> Result<TriM
         }
     }
 }
+
 /// The flat positions of `mesh` with every vertex moved along its
 /// area-weighted normal by a seeded random offset of at most `amplitude`
 /// times the mean edge length: the small perturbation that breaks the
