@@ -284,6 +284,7 @@ impl Lbfgs {
                 energy,
                 gradient_norm,
                 step_length: 0.0,
+                slope: 0.0,
                 shift: 0.0,
                 projected: false,
             });
@@ -340,7 +341,7 @@ impl Lbfgs {
                     let e = objective.value(&self.trial);
                     report.value_evaluations += 1;
                     if e.is_finite() && e <= energy + ls.armijo_c1 * alpha * slope + noise {
-                        accepted = Some((e, alpha, halvings));
+                        accepted = Some((e, alpha, halvings, slope));
                         break;
                     }
                     alpha *= 0.5;
@@ -349,12 +350,13 @@ impl Lbfgs {
                     break;
                 }
             }
-            let Some((new_energy, alpha, halvings)) = accepted else {
+            let Some((new_energy, alpha, halvings, slope)) = accepted else {
                 return Err(fail(ls.max_halvings));
             };
             report.line_search_steps += halvings;
             if let Some(last) = report.history.last_mut() {
                 last.step_length = alpha;
+                last.slope = slope;
             }
             free_gradient(
                 objective,

@@ -374,6 +374,10 @@ pub struct IterationRecord {
     pub gradient_norm: f64,
     /// Accepted step length $\alpha$ from this iterate (`0` for the last).
     pub step_length: f64,
+    /// Directional derivative $g^\top d$ along this iterate's search
+    /// direction $d$ (`0` for the last): $-g^\top d$ is the energy decrease
+    /// the full step predicts to first order.
+    pub slope: f64,
     /// Diagonal shift $\tau$ used for this iterate's Hessian (`0` if none).
     pub shift: f64,
     /// Whether this iterate's Hessian was the projected one.
@@ -549,6 +553,7 @@ impl Newton {
                 energy,
                 gradient_norm,
                 step_length: 0.0,
+                slope: 0.0,
                 shift: 0.0,
                 projected: false,
             });
@@ -652,6 +657,7 @@ impl Newton {
             report.line_search_steps += halvings;
             if let Some(last) = report.history.last_mut() {
                 last.step_length = alpha;
+                last.slope = slope;
                 last.shift = outcome.shift;
                 last.projected = projected;
             }

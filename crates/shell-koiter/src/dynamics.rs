@@ -43,6 +43,11 @@ use crate::material::StVK;
 use crate::rest_state::ShellRestState;
 use crate::step_solver::{StepMinimizer, StepSolver};
 
+/// A Newton stop on a negligible step counts as a stall when the last full
+/// step promised an energy decrease above this multiple of the energy's
+/// rounding noise (`LineSearchOptions::relative_energy_noise` × |E|).
+const STALL_NOISE_MULTIPLE: f64 = 1e3;
+
 /// Lumped vertex masses λᵢ = Σ_{f∋i} ρ h_f √det ā_f / 6 (thesis §2.3,
 /// "Mass Matrix").
 pub fn lumped_masses(mesh: &TriMesh, rest: &ShellRestState, density: f64) -> Vec<f64> {
@@ -442,7 +447,21 @@ impl ShellSimulation {
         let report = self.minimizer.minimize(&mut objective, x, newton)?;
         let tolerance =
             newton.threshold_from_start(report.history.first().map_or(0.0, |r| r.gradient_norm));
-        if report.converged == Convergence::StepSize && report.gradient_norm > tolerance {
+        // A negligible step is convergence where the last search direction
+        // promised no decrease beyond the energy's rounding noise: the
+        // gradient left is then round-off. Where it promised more (a line
+        // search that cut a useful direction to nothing) it is a stall.
+        let noise = newton.line_search.relative_energy_noise * report.energy.abs();
+        let promising = report
+            .history
+            .iter()
+            .rev()
+            .nth(1)
+            .is_some_and(|last| -last.slope > STALL_NOISE_MULTIPLE * noise);
+        if report.converged == Convergence::StepSize
+            && report.gradient_norm > tolerance
+            && promising
+        {
             return Err(ShellError::Stalled {
                 iterations: report.iterations,
                 gradient_norm: report.gradient_norm,

@@ -3,6 +3,7 @@
 
 use geom_common::TriMesh;
 use geom_common::generators::{self, DiagonalPattern};
+use geom_common::newton::Convergence;
 use nalgebra::{Matrix2, Vector3};
 use shell_koiter::disk_to_sphere::DiskToSphereShape;
 use shell_koiter::dynamics::{ShellOptions, ShellSimulation, lumped_masses};
@@ -450,18 +451,27 @@ fn a_free_growing_shell_keeps_its_momentum_unless_its_masses_change() {
 #[test]
 fn a_newton_stall_is_a_named_failure_not_an_accepted_step() {
     // A step tolerance so large that the first accepted Newton step counts
-    // as negligible: Newton then stops on the step size while the gradient
-    // is still far above its tolerance. The step must not be accepted (its
+    // as negligible, and an Armijo constant above ½ so that the line search
+    // cuts the full Newton step of this nearly quadratic problem: Newton then
+    // stops on a cut step while the gradient is still far above its
+    // tolerance. That is a stall, and the step must not be accepted (its
     // residual force would change the momentum); it is
     // `ShellError::Stalled`, a solver failure that the step halvings retry,
-    // and the state stays where it was.
+    // and the state stays where it was. Negligible steps at round-off are
+    // convergence: a solve asked for a zero gradient stops on them.
     let mesh = generators::disk(1.0, 3).unwrap();
     let rest_at = sphere_ramp(&mesh, RestInterpolation::Log);
-    let sim = |step_tolerance: f64, halvings: usize| {
+    let sim = |step_tolerance: f64, armijo_c1: f64, gradient_tolerance: f64, halvings: usize| {
+        let defaults = ShellOptions::default().newton;
         let options = ShellOptions {
             newton: geom_common::newton::NewtonOptions {
                 step_tolerance,
-                ..ShellOptions::default().newton
+                gradient_tolerance,
+                line_search: geom_common::newton::LineSearchOptions {
+                    armijo_c1,
+                    ..defaults.line_search
+                },
+                ..defaults
             },
             max_step_halvings: halvings,
             ..ShellOptions::default()
@@ -470,7 +480,7 @@ fn a_newton_stall_is_a_named_failure_not_an_accepted_step() {
         ShellSimulation::try_new(mesh.clone(), energy, mesh.flat_positions(), &[], options).unwrap()
     };
     for halvings in [0, 2] {
-        let mut sim = sim(1e3, halvings);
+        let mut sim = sim(1e3, 0.6, 1e-6, halvings);
         match sim.step(1e-3) {
             Err(shell_koiter::ShellError::Stalled {
                 iterations,
@@ -485,9 +495,13 @@ fn a_newton_stall_is_a_named_failure_not_an_accepted_step() {
         assert_eq!(sim.positions(), &mesh.flat_positions()[..]);
         assert!(sim.velocities().iter().all(|&v| v == 0.0));
     }
-    // With the default step tolerance the same step converges.
-    let report = sim(ShellOptions::default().newton.step_tolerance, 0)
-        .step(1e-3)
-        .unwrap();
-    assert!(report.newton.iterations >= 1);
+    let step_tolerance = ShellOptions::default().newton.step_tolerance;
+    // With the default step tolerance the step converges on the gradient.
+    let report = sim(step_tolerance, 0.6, 1e-6, 0).step(1e-3).unwrap();
+    assert_eq!(report.newton.converged, Convergence::Gradient);
+    // Asked for a zero gradient, a static solve ends on negligible steps at
+    // round-off, and that is accepted.
+    let report = sim(step_tolerance, 1e-4, 0.0, 0).solve_static().unwrap();
+    assert_eq!(report.newton.converged, Convergence::StepSize);
+    assert!(report.newton.gradient_norm < 1e-9, "{report:?}");
 }
