@@ -162,6 +162,25 @@ fn converges_quadratically_on_strictly_convex_problem() {
             "not quadratic: {gk:e} -> {gk1:e} in {g:?}"
         );
     }
+    // Each record keeps the slope gᵀd of its descent direction (0 for the
+    // last); near the solution a full Newton step lowers the energy by about
+    // −gᵀd/2.
+    let (last, steps) = report.history.split_last().unwrap();
+    assert_eq!(last.slope, 0.0);
+    assert!(steps.iter().all(|r| r.slope < 0.0));
+    let mut checked = 0;
+    for (r, next) in steps.iter().zip(&report.history[1..]) {
+        if r.step_length == 1.0 && r.gradient_norm <= 1e-2 && r.gradient_norm > 1e-6 {
+            checked += 1;
+            let decrease = r.energy - next.energy;
+            assert!(
+                (decrease / (-0.5 * r.slope) - 1.0).abs() < 0.1,
+                "{decrease:e} against {:e}",
+                -0.5 * r.slope
+            );
+        }
+    }
+    assert!(checked >= 1, "{:?}", report.history);
 }
 
 #[test]
