@@ -21,7 +21,6 @@ use geom_common::assembly::PsdProjection;
 use geom_common::generators;
 use geom_common::newton::{IndefiniteHessian, NewtonOptions};
 use nalgebra::{Matrix2, SymmetricEigen, Vector3};
-use rand::{Rng, SeedableRng};
 use shell_koiter::diffusion::{Diffusion, Exchange, MassMatrix, Region, Side, Source, TimeWindow};
 use shell_koiter::dynamics::{ShellOptions, ShellSimulation};
 use shell_koiter::environment::{EnvironmentalShell, SwellingLaw};
@@ -129,18 +128,7 @@ fn main() {
         .into_rest_state(thickness.clone(), material.clone())
         .unwrap();
     // The scene's symmetry-breaking perturbation: 1e-4 mean edge lengths.
-    let p = mesh.positions();
-    let edges = mesh.topology().edges();
-    let mean_edge = edges
-        .iter()
-        .map(|&[a, b]| (p[a] - p[b]).norm())
-        .sum::<f64>()
-        / edges.len() as f64;
-    let mut rng = rand_pcg::Pcg64::seed_from_u64(0);
-    let mut initial = mesh.flat_positions();
-    for v in 0..mesh.num_vertices() {
-        initial[3 * v + 2] += 1e-4 * mean_edge * rng.random_range(-1.0..1.0);
-    }
+    let initial = generators::perturb_along_normals(&mesh, 1e-4, 0);
     let options = ShellOptions {
         density: 250.0,
         damping_time: 5e-13 / 2e9,
