@@ -297,6 +297,16 @@ impl TriMesh {
             .collect()
     }
 
+    /// The mean length of the mesh's edges, each counted once.
+    pub fn mean_edge_length(&self) -> f64 {
+        let edges = self.topology().edges();
+        edges
+            .iter()
+            .map(|&[a, b]| (self.positions[a] - self.positions[b]).norm())
+            .sum::<f64>()
+            / edges.len() as f64
+    }
+
     /// The unnormalised normal (v₁ − v₀) × (v₂ − v₀) of face `f` (twice its
     /// area in length).
     pub fn face_area_normal(&self, f: usize) -> Vector3<f64> {

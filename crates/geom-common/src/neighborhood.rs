@@ -128,6 +128,12 @@ impl Neighborhoods {
     /// vertices are not detected here (the MLS stencils reject zero rest
     /// offsets).
     pub fn mesh_k_ring(topology: &MeshTopology, k: usize) -> Self {
+        Self::mesh_rings(topology, |_| k)
+    }
+
+    /// As [`Self::mesh_k_ring`], with `hops(v)` edge hops around vertex `v`
+    /// (e.g. wider rings where the boundary cuts them).
+    pub fn mesh_rings(topology: &MeshTopology, hops: impl Fn(usize) -> usize + Sync) -> Self {
         let n = topology.num_vertices();
         let lists: Vec<Vec<usize>> = (0..n)
             .into_par_iter()
@@ -135,7 +141,7 @@ impl Neighborhoods {
                 let mut ring = Vec::new();
                 let mut visited = std::collections::BTreeSet::from([v]);
                 let mut frontier = vec![v];
-                for _ in 0..k {
+                for _ in 0..hops(v) {
                     let mut next: Vec<usize> = frontier
                         .iter()
                         .flat_map(|&u| topology.vertex_neighbours(u).iter().copied())

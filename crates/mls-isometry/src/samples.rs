@@ -270,16 +270,12 @@ fn neighbourhoods(
         }
         NeighbourhoodRule::MeshRingBoundary { interior, boundary } => {
             let topology = ring_mesh(mesh, interior)?.topology();
-            let inner = Neighborhoods::mesh_k_ring(topology, interior);
-            let outer = Neighborhoods::mesh_k_ring(topology, boundary);
             let on_boundary = topology.boundary_vertices();
-            Neighborhoods::from_lists(
-                (0..points.len())
-                    .map(|i| {
-                        let rings = if on_boundary[i] { &outer } else { &inner };
-                        rings.neighbours(i).to_vec()
-                    })
-                    .collect(),
+            Neighborhoods::mesh_rings(
+                topology,
+                |v| {
+                    if on_boundary[v] { boundary } else { interior }
+                },
             )
         }
     })

@@ -142,15 +142,7 @@ pub fn run(
 
     // Penetration, coupling offsets and perturbations are measured relative
     // to the mean rest edge length.
-    let spacing = {
-        let p = mesh.positions();
-        let edges = mesh.topology().edges();
-        edges
-            .iter()
-            .map(|&[a, b]| (p[a] - p[b]).norm())
-            .sum::<f64>()
-            / edges.len() as f64
-    };
+    let spacing = mesh.mean_edge_length();
     let obstacles = obstacles(&scene.sheet.obstacles, "sheet.obstacles")?;
     if !obstacles.is_empty() {
         let boxed = obstacles

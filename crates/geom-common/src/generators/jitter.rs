@@ -131,14 +131,8 @@ pub fn perturb_along_normals(mesh: &TriMesh, amplitude: f64, seed: u64) -> Vec<f
     if amplitude == 0.0 {
         return x;
     }
-    let p = mesh.positions();
-    let edges = mesh.topology().edges();
-    let mean_edge = edges
-        .iter()
-        .map(|&[a, b]| (p[a] - p[b]).norm())
-        .sum::<f64>()
-        / edges.len() as f64;
-    let mut normals = vec![Vector3::zeros(); p.len()];
+    let mean_edge = mesh.mean_edge_length();
+    let mut normals = vec![Vector3::zeros(); mesh.num_vertices()];
     for (f, face) in mesh.faces().iter().enumerate() {
         let n = mesh.face_area_normal(f);
         for &v in face {

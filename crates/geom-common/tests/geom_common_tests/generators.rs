@@ -638,14 +638,8 @@ fn jitter_rejects_bad_amplitudes() {
 #[test]
 fn normal_perturbation_of_a_flat_disk_moves_vertices_only_out_of_its_plane() {
     let mesh = disk(1.0, 6).unwrap();
-    let topology = mesh.topology();
     let p = mesh.positions();
-    let mean_edge = topology
-        .edges()
-        .iter()
-        .map(|&[a, b]| (p[a] - p[b]).norm())
-        .sum::<f64>()
-        / topology.edges().len() as f64;
+    let mean_edge = mesh.mean_edge_length();
     let x = perturb_along_normals(&mesh, 1e-2, 5);
     let mut moved = 0;
     for (v, q) in x.chunks_exact(3).enumerate() {

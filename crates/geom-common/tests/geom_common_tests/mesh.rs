@@ -32,6 +32,14 @@ fn assert_rejected(positions: Vec<Vector3<f64>>, faces: Vec<[usize; 3]>, expecte
 }
 
 #[test]
+fn mean_edge_length_counts_each_edge_once() {
+    // Four unit sides and the diagonal (0, 2), which both faces share.
+    let mesh = TriMesh::try_new(square_positions(), vec![[0, 1, 2], [0, 2, 3]]).unwrap();
+    let expected = (4.0 + 2.0_f64.sqrt()) / 5.0;
+    assert!((mesh.mean_edge_length() - expected).abs() < 1e-15);
+}
+
+#[test]
 fn index_out_of_range() {
     let expected = MeshProblem::IndexOutOfRange {
         face: 1,

@@ -181,6 +181,18 @@ fn mesh_k_ring_on_grid_is_exact() {
 }
 
 #[test]
+fn mesh_rings_take_each_vertex_its_own_hop_count() {
+    let topology = grid_topology();
+    let hops = |v: usize| v % 3;
+    let mixed = Neighborhoods::mesh_rings(&topology, hops);
+    for v in 0..9 {
+        let own = Neighborhoods::mesh_k_ring(&topology, hops(v));
+        assert_eq!(mixed.neighbours(v), own.neighbours(v), "vertex {v}");
+    }
+    assert!(mixed.neighbours(0).is_empty() && mixed.neighbours(4).len() == 6);
+}
+
+#[test]
 fn mesh_k_ring_leaves_unreferenced_vertices_empty() {
     let topology = MeshTopology::try_new(&[[0, 1, 2]], 4).unwrap();
     let nb = Neighborhoods::mesh_k_ring(&topology, 2);
