@@ -52,6 +52,7 @@ pub mod alignment;
 pub mod assembly;
 pub mod coarsening;
 pub mod conjugate_gradient;
+pub mod contact;
 pub mod error;
 pub mod generators;
 pub mod io;

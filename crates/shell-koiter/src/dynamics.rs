@@ -33,6 +33,7 @@
 
 use geom_common::TriMesh;
 use geom_common::assembly::{Assembler, ElementEnergy, HessianPattern, PsdProjection};
+use geom_common::contact::{PairKind, SelfContact};
 use geom_common::newton::{Convergence, NewtonOptions, NewtonReport, Objective};
 use nalgebra::{DMatrixViewMut, Matrix2, Vector3};
 
@@ -41,12 +42,21 @@ use crate::ground::GroundPlane;
 use crate::koiter_energy::{KoiterShell, ShapeOperator};
 use crate::material::StVK;
 use crate::rest_state::ShellRestState;
+use crate::self_contact::SelfContactOptions;
 use crate::step_solver::{StepMinimizer, StepSolver};
 
 /// A Newton stop on a negligible step counts as a stall when the last full
 /// step promised an energy decrease above this multiple of the energy's
 /// rounding noise (`LineSearchOptions::relative_energy_noise` × |E|).
 const STALL_NOISE_MULTIPLE: f64 = 1e3;
+
+/// How many times a step's contact list may be enlarged and the step solved
+/// again before the step fails.
+const MAX_CONTACT_ROUNDS: usize = 4;
+
+/// Newton starts a self-contact step this fraction of the way to the first
+/// contact along the explicit guess, if it has to stop short of the guess.
+const CONTACT_START_FRACTION: f64 = 0.9;
 
 /// Lumped vertex masses λᵢ = Σ_{f∋i} ρ h_f √det ā_f / 6 (thesis §2.3,
 /// "Mass Matrix").
@@ -84,6 +94,9 @@ pub struct ShellOptions {
     pub solver: StepSolver,
     /// A ground plane enforced by penalty (none by default).
     pub ground: Option<GroundPlane>,
+    /// Self-contact by barrier (none by default: the shell may pass through
+    /// itself).
+    pub self_contact: Option<SelfContactOptions>,
     /// How many times a failed time step may be halved and retried
     /// (0: a failed Newton solve fails the step).
     pub max_step_halvings: usize,
@@ -102,6 +115,7 @@ impl Default for ShellOptions {
             projection: PsdProjection::None,
             solver: StepSolver::Newton,
             ground: None,
+            self_contact: None,
             max_step_halvings: 0,
         }
     }
@@ -141,6 +155,10 @@ pub struct ShellSimulation {
     /// first damped step, whose rest state each step replaces
     /// ([`Self::update_damping`]).
     damping: Option<KoiterShell>,
+    /// The pinned position DOFs, removed from the system.
+    removed: Vec<usize>,
+    /// The self-contact energy and its current pairs.
+    contact: Option<SelfContact>,
 }
 
 impl ShellSimulation {
@@ -191,10 +209,15 @@ impl ShellSimulation {
             .iter()
             .flat_map(|&v| [3 * v, 3 * v + 1, 3 * v + 2])
             .collect();
+        let contact = match options.self_contact {
+            None => None,
+            Some(settings) => Some(initial_contact(&mesh, &initial, settings.validated()?)?),
+        };
         let step = StepEnergy {
             elastic: &elastic,
             damping: None,
             inertia: &inertia,
+            contact: contact.as_ref(),
         };
         let pattern = HessianPattern::with_removed_dofs(&step, elastic.num_dofs(), &removed);
         let minimizer = StepMinimizer::try_new(options.solver, &pattern)?;
@@ -209,7 +232,31 @@ impl ShellSimulation {
             options,
             time: 0.0,
             damping: None,
+            removed,
+            contact,
         })
+    }
+
+    /// The self-contact energy with its current pairs, if the simulation has
+    /// one.
+    pub fn self_contact(&self) -> Option<&SelfContact> {
+        self.contact.as_ref()
+    }
+
+    /// Rebuilds the Hessian pattern and the minimiser (with its symbolic
+    /// factorisation) after the contact pairs changed.
+    fn rebuild_pattern(&mut self) -> Result<()> {
+        let step = StepEnergy {
+            elastic: &self.elastic,
+            damping: None,
+            inertia: &self.inertia,
+            contact: self.contact.as_ref(),
+        };
+        let pattern =
+            HessianPattern::with_removed_dofs(&step, self.elastic.num_dofs(), &self.removed);
+        self.minimizer = StepMinimizer::try_new(self.options.solver, &pattern)?;
+        self.assembler = Assembler::new(pattern);
+        Ok(())
     }
 
     /// Current positions, flat.
@@ -357,7 +404,11 @@ impl ShellSimulation {
             start_relative_tolerance: self.options.step_relative_tolerance,
             ..self.options.newton
         };
-        let report = self.minimize(&mut x, damped, &newton)?;
+        let report = if self.contact.is_some() {
+            self.minimize_with_contact(&mut x, damped, &newton)?
+        } else {
+            self.minimize(&mut x, damped, &newton)?
+        };
         for (i, v) in self.velocities.iter_mut().enumerate() {
             *v = (x[i] - start[i]) / dt;
         }
@@ -387,6 +438,7 @@ impl ShellSimulation {
             elastic: &self.elastic,
             damping: self.damping.as_ref().filter(|_| damped),
             inertia: &self.inertia,
+            contact: self.contact.as_ref(),
         })
     }
 
@@ -402,7 +454,11 @@ impl ShellSimulation {
         self.inertia.inv_dt2 = 0.0;
         let mut x = self.dofs.clone();
         let newton = self.options.newton;
-        let report = self.minimize(&mut x, false, &newton)?;
+        let report = if self.contact.is_some() {
+            self.minimize_with_contact(&mut x, false, &newton)?
+        } else {
+            self.minimize(&mut x, false, &newton)?
+        };
         self.dofs = x;
         self.velocities.iter_mut().for_each(|v| *v = 0.0);
         Ok(self.report(report))
@@ -438,6 +494,7 @@ impl ShellSimulation {
             elastic: &self.elastic,
             damping: self.damping.as_ref().filter(|_| damped),
             inertia: &self.inertia,
+            contact: self.contact.as_ref(),
         };
         let mut objective = StepObjective {
             energy,
@@ -469,6 +526,66 @@ impl ShellSimulation {
             });
         }
         Ok(report)
+    }
+
+    /// [`Self::minimize`] with self-contact, from the current state to the
+    /// guess `x` (the explicit step, or the current state for a static
+    /// solve). The pairs are chosen for the straight motion to the guess;
+    /// Newton starts on that path short of the first contact; if the state it
+    /// ends at brought pairs outside the list within d̂ on the straight path
+    /// from the current state, they are added and the solve starts again
+    /// (at most [`MAX_CONTACT_ROUNDS`] times).
+    fn minimize_with_contact(
+        &mut self,
+        x: &mut [f64],
+        damped: bool,
+        newton: &NewtonOptions,
+    ) -> Result<NewtonReport> {
+        let n3 = 3 * self.mesh.num_vertices();
+        let start = self.dofs.clone();
+        let guess = x.to_vec();
+        let faces = self.mesh.faces();
+        let edges = self.mesh.topology().edges();
+        let contact = self.contact.as_mut().expect("called with self-contact");
+        if contact.update_for_motion(faces, edges, &start[..n3], &guess[..n3]) {
+            self.rebuild_pattern()?;
+        }
+        let mut missing = 0;
+        for _ in 0..MAX_CONTACT_ROUNDS {
+            let direction: Vec<f64> = guess.iter().zip(&start).map(|(g, s)| g - s).collect();
+            let energy = StepEnergy {
+                elastic: &self.elastic,
+                damping: None,
+                inertia: &self.inertia,
+                contact: self.contact.as_ref(),
+            };
+            let reach = self.assembler.max_step(&energy, &start, &direction);
+            let t = if reach > 1.0 {
+                1.0
+            } else {
+                CONTACT_START_FRACTION * reach
+            };
+            for (i, xi) in x.iter_mut().enumerate() {
+                *xi = start[i] + t * direction[i];
+            }
+            let report = self.minimize(x, damped, newton)?;
+            let contact = self.contact.as_mut().expect("called with self-contact");
+            let faces = self.mesh.faces();
+            let edges = self.mesh.topology().edges();
+            let extra = contact.missing_pairs(faces, edges, &start[..n3], &x[..n3]);
+            if extra.is_empty() {
+                return Ok(report);
+            }
+            missing = extra.len();
+            let mut pairs = contact.pairs().to_vec();
+            pairs.extend(extra);
+            contact.set_pairs(pairs);
+            self.rebuild_pattern()?;
+        }
+        Err(ShellError::SelfContactMissed {
+            rounds: MAX_CONTACT_ROUNDS,
+            missing,
+        })
     }
 
     /// Sets the damping energy for a step of length `dt` from the current
@@ -561,11 +678,13 @@ impl Inertia {
 
 /// The incremental potential Φ of one time step
 /// ([`ShellSimulation::incremental_potential`]): faces first (elastic plus
-/// damping), then one element per vertex (inertia and gravity).
+/// damping), then one element per vertex (inertia and gravity), then one per
+/// self-contact pair.
 pub struct IncrementalPotential<'a> {
     elastic: &'a KoiterShell,
     damping: Option<&'a KoiterShell>,
     inertia: &'a Inertia,
+    contact: Option<&'a SelfContact>,
 }
 
 impl IncrementalPotential<'_> {
@@ -574,6 +693,7 @@ impl IncrementalPotential<'_> {
             elastic: self.elastic,
             damping: self.damping,
             inertia: self.inertia,
+            contact: self.contact,
         }
     }
 }
@@ -584,7 +704,7 @@ impl ElementEnergy for IncrementalPotential<'_> {
     }
 
     fn element_dofs(&self, e: usize) -> &[usize] {
-        step_element_dofs(self.elastic, self.inertia, e)
+        step_element_dofs(self.elastic, self.inertia, self.contact, e)
     }
 
     fn element_value(&self, e: usize, x_e: &[f64]) -> f64 {
@@ -598,17 +718,31 @@ impl ElementEnergy for IncrementalPotential<'_> {
     fn element_hessian_into(&self, e: usize, x_e: &[f64], hess: DMatrixViewMut<'_, f64>) {
         self.energy().element_hessian_into(e, x_e, hess);
     }
+
+    fn element_max_step(&self, e: usize, x_e: &[f64], dx_e: &[f64]) -> f64 {
+        self.energy().element_max_step(e, x_e, dx_e)
+    }
 }
 
-/// The DOFs of element `e` of Φ: a face stencil, or a vertex's three
-/// coordinates.
-fn step_element_dofs<'a>(elastic: &'a KoiterShell, inertia: &'a Inertia, e: usize) -> &'a [usize] {
+/// The DOFs of element `e` of Φ: a face stencil, a vertex's three
+/// coordinates, or a contact pair's twelve.
+fn step_element_dofs<'a>(
+    elastic: &'a KoiterShell,
+    inertia: &'a Inertia,
+    contact: Option<&'a SelfContact>,
+    e: usize,
+) -> &'a [usize] {
     let faces = elastic.num_elements();
+    let vertices = inertia.mass.len();
     if e < faces {
         elastic.element_dofs(e)
-    } else {
+    } else if e < faces + vertices {
         let v = e - faces;
         &inertia.dofs[3 * v..3 * v + 3]
+    } else {
+        contact
+            .expect("contact elements exist only with self-contact")
+            .element_dofs(e - faces - vertices)
     }
 }
 
@@ -617,18 +751,37 @@ struct StepEnergy<'a> {
     elastic: &'a KoiterShell,
     damping: Option<&'a KoiterShell>,
     inertia: &'a Inertia,
+    contact: Option<&'a SelfContact>,
+}
+
+impl StepEnergy<'_> {
+    /// The contact pair of element `e`, if `e` is one.
+    fn contact_element(&self, e: usize) -> Option<(&SelfContact, usize)> {
+        let first = self.elastic.num_elements() + self.inertia.mass.len();
+        self.contact.filter(|_| e >= first).map(|c| (c, e - first))
+    }
 }
 
 impl ElementEnergy for StepEnergy<'_> {
     fn num_elements(&self) -> usize {
-        self.elastic.num_elements() + self.inertia.mass.len()
+        self.elastic.num_elements()
+            + self.inertia.mass.len()
+            + self.contact.map_or(0, |c| c.num_elements())
     }
 
     fn element_dofs(&self, e: usize) -> &[usize] {
-        step_element_dofs(self.elastic, self.inertia, e)
+        step_element_dofs(self.elastic, self.inertia, self.contact, e)
+    }
+
+    fn element_max_step(&self, e: usize, x_e: &[f64], dx_e: &[f64]) -> f64 {
+        self.contact_element(e)
+            .map_or(f64::INFINITY, |(c, p)| c.element_max_step(p, x_e, dx_e))
     }
 
     fn element_value(&self, e: usize, x_e: &[f64]) -> f64 {
+        if let Some((c, p)) = self.contact_element(e) {
+            return c.element_value(p, x_e);
+        }
         let faces = self.elastic.num_elements();
         if e < faces {
             self.elastic.element_value(e, x_e)
@@ -639,6 +792,10 @@ impl ElementEnergy for StepEnergy<'_> {
     }
 
     fn element_gradient_into(&self, e: usize, x_e: &[f64], grad: &mut [f64]) {
+        if let Some((c, p)) = self.contact_element(e) {
+            grad.fill(0.0);
+            return c.element_gradient_into(p, x_e, grad);
+        }
         let faces = self.elastic.num_elements();
         if e < faces {
             grad.fill(0.0);
@@ -664,6 +821,11 @@ impl ElementEnergy for StepEnergy<'_> {
         grad: &mut [f64],
         mut hess: DMatrixViewMut<'_, f64>,
     ) -> f64 {
+        if let Some((c, p)) = self.contact_element(e) {
+            c.element_gradient_into(p, x_e, grad);
+            c.element_hessian_into(p, x_e, hess);
+            return c.element_value(p, x_e);
+        }
         if e < self.elastic.num_elements() {
             self.elastic
                 .add_pair_derivatives(self.damping, e, x_e, grad, Some(&mut hess))
@@ -675,8 +837,11 @@ impl ElementEnergy for StepEnergy<'_> {
     }
 
     fn element_hessian_into(&self, e: usize, x_e: &[f64], mut hess: DMatrixViewMut<'_, f64>) {
-        let faces = self.elastic.num_elements();
         hess.fill(0.0);
+        if let Some((c, p)) = self.contact_element(e) {
+            return c.element_hessian_into(p, x_e, hess);
+        }
+        let faces = self.elastic.num_elements();
         if e < faces {
             self.elastic
                 .add_pair_hessian(self.damping, e, x_e, &mut hess);
@@ -742,4 +907,38 @@ impl Objective for StepObjective<'_> {
             .hessian_into(&self.energy, x, projection, values);
         true
     }
+
+    fn max_step(&mut self, x: &[f64], dx: &[f64]) -> f64 {
+        if self.energy.contact.is_none() {
+            return f64::INFINITY;
+        }
+        self.assembler.max_step(&self.energy, x, dx)
+    }
+}
+
+/// The self-contact energy of `settings` for a shell starting at `initial`,
+/// with the pairs within 2 d̂.
+///
+/// # Errors
+/// [`ShellError::SelfContactAtStart`] when two primitives touch there.
+fn initial_contact(
+    mesh: &TriMesh,
+    initial: &[f64],
+    settings: SelfContactOptions,
+) -> Result<SelfContact> {
+    let mut contact = SelfContact::new(settings.distance, settings.stiffness);
+    contact.update_for_motion(mesh.faces(), mesh.topology().edges(), initial, initial);
+    if let Some((pair, distance)) = contact.closest_pair(initial)
+        && distance <= 0.0
+    {
+        return Err(ShellError::SelfContactAtStart {
+            kind: match pair.kind {
+                PairKind::PointTriangle => "vertex–face",
+                PairKind::EdgeEdge => "edge–edge",
+            },
+            vertices: pair.vertices,
+            distance,
+        });
+    }
+    Ok(contact)
 }

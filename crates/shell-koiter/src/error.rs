@@ -129,6 +129,33 @@ pub enum ShellError {
         /// The gradient tolerance of the solve.
         tolerance: f64,
     },
+    /// Two primitives of the shell touch (or intersect) in the state a
+    /// self-contact simulation starts from.
+    #[error(
+        "self-contact: the {kind} pair of vertices {vertices:?} is {distance:e} apart at the start, \
+         where the barrier is infinite"
+    )]
+    SelfContactAtStart {
+        /// "vertex–face" or "edge–edge".
+        kind: &'static str,
+        /// The pair's vertices (the vertex first, or the two edges).
+        vertices: [usize; 4],
+        /// Their distance.
+        distance: f64,
+    },
+    /// A step's solve kept ending where pairs outside its contact list came
+    /// within the activation distance, after `rounds` enlargements of the
+    /// list.
+    #[error(
+        "self-contact: after {rounds} enlargements of the contact list the solve still ended \
+         with {missing} pairs within the activation distance that the list did not hold"
+    )]
+    SelfContactMissed {
+        /// Solves tried.
+        rounds: usize,
+        /// Pairs missed in the last.
+        missing: usize,
+    },
     /// L-BFGS reached its iteration limit.
     #[error(
         "L-BFGS did not converge in {iterations} iterations \
@@ -168,6 +195,7 @@ impl ShellError {
             self,
             Self::Geom(_)
                 | Self::Stalled { .. }
+                | Self::SelfContactMissed { .. }
                 | Self::LbfgsNotConverged { .. }
                 | Self::LbfgsLineSearchFailed { .. }
         )

@@ -18,7 +18,8 @@
 //! - [`growth`]: rest forms ā, b̄ from growth and swelling laws and JSON files.
 //! - [`dynamics`]: lumped masses, implicit Euler with Kelvin–Voigt damping,
 //!   static equilibrium, pinned vertices; [`step_solver`]: Newton or L-BFGS
-//!   per solve; [`ground`]: a ground plane by penalty.
+//!   per solve; [`ground`]: a ground plane by penalty; [`self_contact`]:
+//!   the shell kept from passing through itself.
 //! - [`environment`]: diffusion coupled to the rest state and the mechanics.
 //! - [`koiter_energy`]: [`KoiterShell`], the elastic energy as an
 //!   [`geom_common::assembly::ElementEnergy`], with a choice of
@@ -43,6 +44,9 @@
 //!   Physical Simulation*, PhD dissertation, 2022 ("thesis").
 //! - \[Grinspun2006\] E. Grinspun, Y. Gingold, J. Reisman, D. Zorin, *Computing
 //!   discrete shape operators on general meshes*, Eurographics 2006.
+//! - \[Li2020\] M. Li, Z. Ferguson, T. Schneider, T. Langlois, D. Zorin,
+//!   D. Panozzo, C. Jiang, D. Kaufman, *Incremental Potential Contact*,
+//!   SIGGRAPH 2020.
 #![warn(missing_docs, rustdoc::broken_intra_doc_links)]
 
 pub mod benchmark;
@@ -62,6 +66,7 @@ pub mod midedge;
 pub mod midedge_director;
 pub mod rest_state;
 pub mod rim_modes;
+pub mod self_contact;
 pub mod step_solver;
 
 pub use error::{Result, ShellError};

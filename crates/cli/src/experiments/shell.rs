@@ -21,7 +21,7 @@ use std::path::Path;
 use anyhow::{Context, Result};
 use geom_common::alignment::aligned_distances;
 use geom_common::newton::NewtonOptions;
-use geom_common::{TriMesh, generators, io};
+use geom_common::{TriMesh, contact, generators, io};
 use nalgebra::{Vector2, Vector3};
 use serde_json::{Value, json};
 use shell_koiter::disk_to_sphere::DiskToSphereShape;
@@ -29,6 +29,7 @@ use shell_koiter::dynamics::{ShellOptions, ShellSimulation, StepReport};
 use shell_koiter::environment::EnvironmentalShell;
 use shell_koiter::ground::GroundPlane;
 use shell_koiter::growth::{self, RadialMetric, RestForms, StereographicSphere};
+use shell_koiter::self_contact::SelfContactOptions;
 use shell_koiter::{KoiterShell, StVK};
 
 use crate::progress::Progress;
@@ -104,6 +105,26 @@ pub fn run(
             .unwrap_or(if flat_rest { FLAT_PERTURBATION } else { 0.0 });
     let initial = generators::perturb_along_normals(&mesh, amplitude, scene.solve.seed);
     let (projection, indefinite) = scene.solve.hessian_projection();
+    let self_contact = match &scene.self_contact {
+        None => None,
+        Some(spec) => {
+            // With a ramp, the defaults hold for the start and the target.
+            let mut defaults = SelfContactOptions::defaults_for(&rest);
+            if start_forms.is_some() {
+                let target = SelfContactOptions::defaults_for(
+                    &reference
+                        .clone()
+                        .into_rest_state(thickness.clone(), material.clone())?,
+                );
+                defaults.distance = defaults.distance.min(target.distance);
+                defaults.stiffness = defaults.stiffness.max(target.stiffness);
+            }
+            Some(SelfContactOptions {
+                distance: spec.distance.unwrap_or(defaults.distance),
+                stiffness: spec.stiffness.unwrap_or(defaults.stiffness),
+            })
+        }
+    };
     let options = ShellOptions {
         density: m.density,
         gravity: Vector3::from(scene.solve.gravity),
@@ -123,6 +144,7 @@ pub fn run(
             .as_ref()
             .map(|g| GroundPlane::try_new(Vector3::from(g.normal), g.height, g.stiffness))
             .transpose()?,
+        self_contact,
         max_step_halvings: scene.solve.max_step_halvings,
     };
     let energy = KoiterShell::with_shape_operator(&mesh, rest, operator)
@@ -269,11 +291,28 @@ pub fn run(
         }
         Driver::Plain(_) => analysis(scene, &mesh, &deformed),
     };
+    let contact = driver.sim().self_contact().map(|c| {
+        let x = driver.sim().positions();
+        json!({
+            "distance": c.activation(),
+            "stiffness": c.stiffness(),
+            "pairs": c.pairs().len(),
+            "active_pairs": c.active_pairs(x),
+            "closest_distance": c.closest_pair(x).map(|(_, d)| d),
+        })
+    });
+    let crossings = contact::edge_face_crossings(
+        deformed.faces(),
+        deformed.topology().edges(),
+        driver.sim().positions(),
+    );
     Ok(Solved {
         result: json!({
             "solver": solver,
             "perturbation": amplitude,
             "analysis": analysis,
+            "self_contact": contact,
+            "edge_face_crossings": crossings.len(),
         }),
         interrupted,
     })

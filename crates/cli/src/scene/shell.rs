@@ -45,6 +45,21 @@ pub struct ShellScene {
     pub environment: Option<Box<EnvironmentSpec>>,
     /// `[ground]`: a ground plane enforced by penalty.
     pub ground: Option<GroundSpec>,
+    /// `[self_contact]`: the shell kept from passing through itself.
+    pub self_contact: Option<SelfContactSpec>,
+}
+
+/// `[self_contact]`: a barrier between vertex–face and edge–edge pairs that
+/// acts below `distance` and is infinite at contact. An empty table takes the
+/// defaults of `shell_koiter::self_contact::SelfContactOptions::defaults_for`.
+#[derive(Debug, Clone, Default, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct SelfContactSpec {
+    /// Activation distance d̂ (m); default min(h, ¼ of the shortest rest
+    /// edge).
+    pub distance: Option<f64>,
+    /// Barrier stiffness κ (J); default the bending stiffness E h³/(12(1 − ν²)).
+    pub stiffness: Option<f64>,
 }
 
 /// `[ground]`: the plane n·x = height, vertices kept on the side n points
@@ -398,6 +413,14 @@ impl ShellScene {
                 );
             }
             check::positive("ground.stiffness", g.stiffness)?;
+        }
+        if let Some(c) = &self.self_contact {
+            if let Some(d) = c.distance {
+                check::positive("self_contact.distance", d)?;
+            }
+            if let Some(k) = c.stiffness {
+                check::positive("self_contact.stiffness", k)?;
+            }
         }
         check::positive("solve.gradient_tolerance", s.gradient_tolerance)?;
         check::in_half_open(

@@ -1,4 +1,5 @@
 mod assembly;
+mod contact;
 mod generators;
 mod io;
 mod lbfgs;

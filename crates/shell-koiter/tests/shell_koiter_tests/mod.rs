@@ -10,6 +10,7 @@ mod growth;
 mod hinge;
 mod koiter_energy;
 mod rim_modes;
+mod self_contact;
 mod step_solver;
 
 use nalgebra::{Rotation3, Vector3};
