@@ -159,6 +159,20 @@ pub struct ShellSimulation {
     removed: Vec<usize>,
     /// The self-contact energy and its current pairs.
     contact: Option<SelfContact>,
+    /// What self-contact cost so far.
+    contact_counts: ContactCounts,
+}
+
+/// How often self-contact changed the Hessian pattern and solved a step
+/// again ([`ShellSimulation::contact_counts`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct ContactCounts {
+    /// Rebuilds of the pattern (and its symbolic factorisation) after the
+    /// pair list changed.
+    pub pattern_rebuilds: usize,
+    /// Solves repeated because the end state brought unlisted pairs within
+    /// d̂.
+    pub repeated_solves: usize,
 }
 
 impl ShellSimulation {
@@ -234,7 +248,13 @@ impl ShellSimulation {
             damping: None,
             removed,
             contact,
+            contact_counts: ContactCounts::default(),
         })
+    }
+
+    /// How often self-contact rebuilt the pattern and repeated a solve.
+    pub fn contact_counts(&self) -> ContactCounts {
+        self.contact_counts
     }
 
     /// The self-contact energy with its current pairs, if the simulation has
@@ -256,6 +276,7 @@ impl ShellSimulation {
             HessianPattern::with_removed_dofs(&step, self.elastic.num_dofs(), &self.removed);
         self.minimizer = StepMinimizer::try_new(self.options.solver, &pattern)?;
         self.assembler = Assembler::new(pattern);
+        self.contact_counts.pattern_rebuilds += 1;
         Ok(())
     }
 
@@ -577,6 +598,7 @@ impl ShellSimulation {
                 return Ok(report);
             }
             missing = extra.len();
+            self.contact_counts.repeated_solves += 1;
             let mut pairs = contact.pairs().to_vec();
             pairs.extend(extra);
             contact.set_pairs(pairs);

@@ -185,6 +185,7 @@ pub fn run(
             let (mut factorisations, mut cg_iterations) = (0, 0);
             let mut last = None;
             let mut done = 0;
+            let mut closest = f64::INFINITY;
             let progress = Progress::new(steps as u64);
             for step in 0..steps {
                 let stepped = match (&start_forms, &mut driver) {
@@ -223,6 +224,12 @@ pub fn run(
                 interrupted = interrupt.is_set();
                 let frame = done == steps || interrupted || log.recording.is_frame(done as u64);
                 let sim = driver.sim();
+                if let Some((_, d)) = sim
+                    .self_contact()
+                    .and_then(|c| c.closest_pair(sim.positions()))
+                {
+                    closest = closest.min(d);
+                }
                 log.step(done as u64, sim.time(), &r, frame.then(|| sim.positions()))?;
                 if let Driver::Environment(shell, env_log) = &mut driver {
                     log.environment(shell, env_log, frame)?;
@@ -250,6 +257,7 @@ pub fn run(
                 "substeps": substeps,
                 "min_dt": min_dt,
                 "wall_time_per_step_seconds": clock.elapsed().as_secs_f64() / done.max(1) as f64,
+                "closest_contact_distance": driver.sim().self_contact().map(|_| closest),
                 "final": step_json(&last),
             })
         }
@@ -299,6 +307,8 @@ pub fn run(
             "pairs": c.pairs().len(),
             "active_pairs": c.active_pairs(x),
             "closest_distance": c.closest_pair(x).map(|(_, d)| d),
+            "pattern_rebuilds": driver.sim().contact_counts().pattern_rebuilds,
+            "repeated_solves": driver.sim().contact_counts().repeated_solves,
         })
     });
     let crossings = contact::edge_face_crossings(

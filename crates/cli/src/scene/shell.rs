@@ -553,6 +553,22 @@ density = 100.0
     }
 
     #[test]
+    fn self_contact_keys_parse_and_bad_ones_are_named() {
+        assert!(parse("").unwrap().self_contact.is_none());
+        let c = parse("[self_contact]\n").unwrap().self_contact.unwrap();
+        assert_eq!((c.distance, c.stiffness), (None, None));
+        let c = parse("[self_contact]\ndistance = 1e-3\nstiffness = 2.0\n")
+            .unwrap()
+            .self_contact
+            .unwrap();
+        assert_eq!((c.distance, c.stiffness), (Some(1e-3), Some(2.0)));
+        let err = parse("[self_contact]\ndistance = -1.0\n").unwrap_err();
+        assert!(err.to_string().contains("self_contact.distance"), "{err}");
+        let err = parse("[self_contact]\nradius = 1.0\n").unwrap_err();
+        assert!(err.to_string().contains("radius"), "{err}");
+    }
+
+    #[test]
     fn solver_ground_and_mass_keys_parse() {
         let scene = parse(
             "[solve]\nsolver = \"lbfgs\"\nlbfgs_memory = 7\n\

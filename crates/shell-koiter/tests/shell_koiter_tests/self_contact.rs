@@ -4,7 +4,7 @@
 
 use geom_common::contact::edge_face_crossings;
 use geom_common::generators::{self, DiagonalPattern};
-use geom_common::testing::with_threads;
+use geom_common::testing::{check_energy_gradient, check_energy_hessian, with_threads};
 use nalgebra::Vector3;
 use shell_koiter::dynamics::{ShellOptions, ShellSimulation};
 use shell_koiter::self_contact::SelfContactOptions;
@@ -119,6 +119,17 @@ fn the_falling_leg_passes_through_without_contact_and_lands_with_it() {
     );
     let (_, closest) = c.closest_pair(held.positions()).unwrap();
     assert!(closest > 0.0 && closest < 2e-3);
+    // The incremental potential with its contact elements, in contact.
+    let pattern = held.hessian_pattern().clone();
+    let x = held.dofs().to_vec();
+    let phi = held.incremental_potential(1e-3).unwrap();
+    check_energy_gradient(&phi, &pattern, &x, 31).assert_ok(1e-6);
+    // Hundreds of pairs in contact: the squared distance is only C¹ where the
+    // closest features change, and the mollifier's curvature jumps at
+    // sin²θ = 10⁻³, so some pair may sit on a switch within the differences'
+    // reach (measured 7.6e-6 relative); the element checks in geom-common
+    // test the smooth pieces to 1e-6.
+    check_energy_hessian(&phi, &pattern, &x, 32).assert_ok(1e-4);
 }
 
 #[test]
