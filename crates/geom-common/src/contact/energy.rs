@@ -30,6 +30,13 @@ use crate::assembly::ElementEnergy;
 /// activation distance, so that a solver's end state rarely needs more.
 const PREDICTION_MARGIN: f64 = 2.0;
 
+/// A list grown by [`SelfContact::update_for_motion`] is cut back to the
+/// pairs needed when it exceeds this multiple of them (plus
+/// [`LIST_SLACK_PAIRS`]).
+const LIST_SLACK_FACTOR: usize = 4;
+/// See [`LIST_SLACK_FACTOR`].
+const LIST_SLACK_PAIRS: usize = 256;
+
 /// CCD looks this far along a search direction; a step beyond it is free.
 const CCD_HORIZON: f64 = 2.0;
 
@@ -109,8 +116,11 @@ impl SelfContact {
 
     /// Chooses the pairs for a motion from `x0` to the predicted `x1`: those
     /// that may come within 2 d̂ on the way. The list is kept if it already
-    /// holds them all (so the Hessian pattern does not change); returns
-    /// whether it changed.
+    /// holds them all (so the Hessian pattern does not change); otherwise
+    /// the new ones are added, and pairs no longer needed are dropped only
+    /// when the list has grown to several times the needed ones, so that
+    /// pairs hovering near 2 d̂ do not change the pattern at every step.
+    /// Returns whether the list changed.
     pub fn update_for_motion(
         &mut self,
         faces: &[[usize; 3]],
@@ -122,7 +132,14 @@ impl SelfContact {
         if needed.iter().all(|p| self.pairs.binary_search(p).is_ok()) {
             return false;
         }
-        self.set_pairs(needed);
+        let limit = LIST_SLACK_FACTOR * needed.len() + LIST_SLACK_PAIRS;
+        if self.pairs.len() + needed.len() <= limit {
+            let mut pairs = needed;
+            pairs.extend_from_slice(&self.pairs);
+            self.set_pairs(pairs);
+        } else {
+            self.set_pairs(needed);
+        }
         true
     }
 
