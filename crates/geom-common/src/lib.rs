@@ -50,6 +50,7 @@
 
 pub mod alignment;
 pub mod assembly;
+pub mod autodiff;
 pub mod coarsening;
 pub mod conjugate_gradient;
 pub mod contact;

@@ -49,8 +49,9 @@
 //! from its normal (a sphere with outward normals).
 
 use geom_common::TriMesh;
+use geom_common::autodiff::{derivatives_12, gradient_12};
 use nalgebra::{Matrix2, SVector, Vector3};
-use num_dual::{Dual2SVec64, DualNum};
+use num_dual::DualNum;
 
 use crate::fundamental_forms::{first_fundamental_form, second_form_from_heights};
 use crate::midedge::{EdgeHeightDerivatives, pack};
@@ -88,31 +89,12 @@ pub fn half_angle_tangent(
 /// tan(θ/2) with its gradient and Hessian in the layout `[p, a, b, q]`, by
 /// second-order forward-mode dual numbers (exact to round-off).
 pub fn half_angle_tangent_derivatives(x: &[f64; 12]) -> EdgeHeightDerivatives {
-    let x = SVector::<f64, 12>::from_column_slice(x);
-    let (value, gradient, hessian) = num_dual::hessian(
-        |xd: SVector<Dual2SVec64<12>, 12>| {
-            let arr: [Dual2SVec64<12>; 12] = std::array::from_fn(|k| xd[k]);
-            half_angle_tangent_generic(&arr)
-        },
-        &x,
-    );
-    EdgeHeightDerivatives {
-        value,
-        gradient,
-        hessian,
-    }
+    derivatives_12(half_angle_tangent_generic, x)
 }
 
 /// tan(θ/2) with its gradient only (first-order dual numbers).
 pub fn half_angle_tangent_gradient(x: &[f64; 12]) -> (f64, SVector<f64, 12>) {
-    let x = SVector::<f64, 12>::from_column_slice(x);
-    num_dual::gradient(
-        |xd: SVector<num_dual::DualSVec64<12>, 12>| {
-            let arr: [num_dual::DualSVec64<12>; 12] = std::array::from_fn(|k| xd[k]);
-            half_angle_tangent_generic(&arr)
-        },
-        &x,
-    )
+    gradient_12(half_angle_tangent_generic, x)
 }
 
 /// The rest heights h̄ₑ = √det ā / ℓ̄ₑ of a face over its three edges (edge e

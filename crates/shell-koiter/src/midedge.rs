@@ -22,8 +22,9 @@
 //! vertex of f opposite it, and q the vertex opposite it in the neighbouring
 //! face (b, a, q).
 
+use geom_common::autodiff::{Derivatives12, derivatives_12, gradient_12};
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
-use num_dual::{Dual2SVec64, DualNum};
+use num_dual::DualNum;
 
 /// How a mid-edge normal combines the normals of the edge's two faces.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Deserialize, serde::Serialize)]
@@ -40,15 +41,7 @@ pub enum MidEdgeNormals {
 
 /// An edge height with its gradient and Hessian in the local layout
 /// `[p, a, b, q]`.
-#[derive(Debug, Clone, PartialEq)]
-pub struct EdgeHeightDerivatives {
-    /// cₑ.
-    pub value: f64,
-    /// ∂cₑ/∂x.
-    pub gradient: SVector<f64, 12>,
-    /// ∂²cₑ/∂x².
-    pub hessian: SMatrix<f64, 12, 12>,
-}
+pub type EdgeHeightDerivatives = Derivatives12;
 
 /// The edge height cₑ = n̂ₑ·(p − a) of an interior edge, for any scalar type
 /// (plain `f64` or dual numbers). `x` holds `[p, a, b, q]`.
@@ -145,33 +138,14 @@ pub fn edge_height_gradient(
     match normals {
         MidEdgeNormals::AreaWeighted => area_weighted_gradient(p, a, b, q),
         MidEdgeNormals::UnitAverage => {
-            let x = SVector::<f64, 12>::from_column_slice(&pack(p, a, b, q));
-            num_dual::gradient(
-                |xd: SVector<num_dual::DualSVec64<12>, 12>| {
-                    let arr: [num_dual::DualSVec64<12>; 12] = std::array::from_fn(|k| xd[k]);
-                    edge_height_generic(&arr, normals)
-                },
-                &x,
-            )
+            gradient_12(|xd| edge_height_generic(xd, normals), &pack(p, a, b, q))
         }
     }
 }
 
 /// Derivatives by second-order forward-mode dual numbers.
 pub fn dual_derivatives(x: &[f64; 12], normals: MidEdgeNormals) -> EdgeHeightDerivatives {
-    let x = SVector::<f64, 12>::from_column_slice(x);
-    let (value, gradient, hessian) = num_dual::hessian(
-        |xd: SVector<Dual2SVec64<12>, 12>| {
-            let arr: [Dual2SVec64<12>; 12] = std::array::from_fn(|k| xd[k]);
-            edge_height_generic(&arr, normals)
-        },
-        &x,
-    );
-    EdgeHeightDerivatives {
-        value,
-        gradient,
-        hessian,
-    }
+    derivatives_12(|xd| edge_height_generic(xd, normals), x)
 }
 
 /// The cross-product matrix [u]× with [u]× w = u × w.

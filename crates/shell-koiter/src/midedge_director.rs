@@ -68,8 +68,9 @@
 //! leave the O(h) boundary layer of the averaged operator.
 
 use geom_common::TriMesh;
+use geom_common::autodiff::{Dual1x12, Dual2x12, derivatives_12, gradient_12};
 use nalgebra::{Matrix2, SMatrix, SVector, Vector3};
-use num_dual::{Dual2SVec64, DualNum, DualSVec64};
+use num_dual::DualNum;
 
 use crate::error::Result;
 use crate::fundamental_forms::{first_fundamental_form, second_form_from_heights};
@@ -197,18 +198,15 @@ pub fn director_edge_height_derivatives(
     variant: DirectorVariant,
     with_hessian: bool,
 ) -> DirectorHeightDerivatives {
-    let x = SVector::<f64, 12>::from_column_slice(edge.x);
     let zero12 = (
         0.0,
         SVector::<f64, 12>::zeros(),
         SMatrix::<f64, 12, 12>::zeros(),
     );
     let (h, dh, hh, half, dhalf, hhalf) = if with_hessian {
-        let second = |f: fn(&[Dual2SVec64<12>; 12]) -> Dual2SVec64<12>| {
-            num_dual::hessian(
-                |xd: SVector<Dual2SVec64<12>, 12>| f(&std::array::from_fn(|k| xd[k])),
-                &x,
-            )
+        let second = |f: fn(&[Dual2x12; 12]) -> Dual2x12| {
+            let d = derivatives_12(f, edge.x);
+            (d.value, d.gradient, d.hessian)
         };
         let (h, dh, hh) = second(altitude_generic);
         let (half, dhalf, hhalf) = if edge.interior {
@@ -218,12 +216,7 @@ pub fn director_edge_height_derivatives(
         };
         (h, dh, hh, half, dhalf, hhalf)
     } else {
-        let first = |f: fn(&[DualSVec64<12>; 12]) -> DualSVec64<12>| {
-            num_dual::gradient(
-                |xd: SVector<DualSVec64<12>, 12>| f(&std::array::from_fn(|k| xd[k])),
-                &x,
-            )
-        };
+        let first = |f: fn(&[Dual1x12; 12]) -> Dual1x12| gradient_12(f, edge.x);
         let (h, dh) = first(altitude_generic);
         let (half, dhalf) = if edge.interior {
             first(half_dihedral_generic)
@@ -327,6 +320,7 @@ pub fn rest_state_from_rest_mesh(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use num_dual::Dual2SVec64;
 
     const HINGE: [f64; 12] = [
         0.1, -0.9, 0.2, 1.0, 0.1, -0.1, -0.2, 0.8, 0.05, -0.9, -0.3, 0.6,

@@ -17,8 +17,10 @@
 //! once per evaluation from the current positions and the derivatives are
 //! those of the chosen formula (exact, by forward-mode dual numbers).
 
-use nalgebra::{SMatrix, SVector, Vector3};
-use num_dual::{Dual2SVec64, DualNum};
+use nalgebra::Vector3;
+use num_dual::DualNum;
+
+use crate::autodiff::{Derivatives12, derivatives_12};
 
 /// Edges whose directions make `‖e₀ × e₁‖² ≤ PARALLEL ‖e₀‖²‖e₁‖²` are treated
 /// as parallel: their closest points are taken at an endpoint.
@@ -185,34 +187,10 @@ pub fn squared_distance(kind: DistanceKind, x: &[f64; 12]) -> f64 {
     squared_distance_generic(kind, x)
 }
 
-/// A squared distance with its gradient and Hessian in the pair's twelve
-/// coordinates.
-#[derive(Debug, Clone, PartialEq)]
-pub struct DistanceDerivatives {
-    /// The squared distance.
-    pub value: f64,
-    /// Its gradient.
-    pub gradient: SVector<f64, 12>,
-    /// Its Hessian.
-    pub hessian: SMatrix<f64, 12, 12>,
-}
-
 /// The squared distance of formula `kind` at `x` with its gradient and
-/// Hessian, by second-order dual numbers (exact to round-off).
-pub fn squared_distance_derivatives(kind: DistanceKind, x: &[f64; 12]) -> DistanceDerivatives {
-    let x = SVector::<f64, 12>::from_column_slice(x);
-    let (value, gradient, hessian) = num_dual::hessian(
-        |xd: SVector<Dual2SVec64<12>, 12>| {
-            let arr: [Dual2SVec64<12>; 12] = std::array::from_fn(|k| xd[k]);
-            squared_distance_generic(kind, &arr)
-        },
-        &x,
-    );
-    DistanceDerivatives {
-        value,
-        gradient,
-        hessian,
-    }
+/// Hessian (exact, by dual numbers).
+pub fn squared_distance_derivatives(kind: DistanceKind, x: &[f64; 12]) -> Derivatives12 {
+    derivatives_12(|xd| squared_distance_generic(kind, xd), x)
 }
 
 /// Edges closer to parallel than sin²θ = `MOLLIFIER_ANGLE` have their
@@ -242,18 +220,6 @@ pub fn edge_mollifier_generic<D: DualNum<Primitive = f64> + Copy>(x: &[D; 12]) -
 }
 
 /// The edge–edge mollifier with its gradient and Hessian.
-pub fn edge_mollifier_derivatives(x: &[f64; 12]) -> DistanceDerivatives {
-    let x = SVector::<f64, 12>::from_column_slice(x);
-    let (value, gradient, hessian) = num_dual::hessian(
-        |xd: SVector<Dual2SVec64<12>, 12>| {
-            let arr: [Dual2SVec64<12>; 12] = std::array::from_fn(|k| xd[k]);
-            edge_mollifier_generic(&arr)
-        },
-        &x,
-    );
-    DistanceDerivatives {
-        value,
-        gradient,
-        hessian,
-    }
+pub fn edge_mollifier_derivatives(x: &[f64; 12]) -> Derivatives12 {
+    derivatives_12(edge_mollifier_generic, x)
 }

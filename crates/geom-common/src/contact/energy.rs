@@ -21,10 +21,11 @@ use super::barrier::Barrier;
 use super::candidates::{ContactPair, candidate_pairs};
 use super::ccd::additive_ccd;
 use super::distance::{
-    DistanceDerivatives, PairKind, edge_mollifier_derivatives, edge_mollifier_generic,
-    squared_distance, squared_distance_derivatives,
+    PairKind, edge_mollifier_derivatives, edge_mollifier_generic, squared_distance,
+    squared_distance_derivatives,
 };
 use crate::assembly::ElementEnergy;
+use crate::autodiff::Derivatives12;
 
 /// Pairs kept for a predicted motion come within this multiple of the
 /// activation distance, so that a solver's end state rarely needs more.
@@ -190,7 +191,7 @@ impl SelfContact {
     /// For edges, E = κ b(s) m with the mollifier m, so
     /// ∇E = κ (m b′ ∇s + b ∇m) and
     /// ∇²E = κ (m (b″ ∇s∇sᵀ + b′ ∇²s) + b′ (∇s∇mᵀ + ∇m∇sᵀ) + b ∇²m).
-    fn derivatives(&self, e: usize, x_e: &[f64]) -> Option<DistanceDerivatives> {
+    fn derivatives(&self, e: usize, x_e: &[f64]) -> Option<Derivatives12> {
         let x = Self::local_array(x_e);
         let kind = self.pairs[e].kind;
         let formula = kind.classify(&x);
@@ -200,7 +201,7 @@ impl SelfContact {
         let s = squared_distance_derivatives(formula, &x);
         let (b, db, ddb) = self.barrier.derivatives(s.value);
         let k = self.stiffness;
-        let mut out = DistanceDerivatives {
+        let mut out = Derivatives12 {
             value: k * b,
             gradient: s.gradient * (k * db),
             hessian: (s.gradient * s.gradient.transpose() * ddb + s.hessian * db) * k,
