@@ -9,35 +9,18 @@
 use std::num::NonZeroUsize;
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
-use geom_common::generators::{self, DiagonalPattern};
-use nalgebra::Vector3;
+use shell_koiter::benchmark;
 use shell_koiter::dynamics::{ShellOptions, ShellSimulation};
 use shell_koiter::step_solver::StepSolver;
-use shell_koiter::{KoiterShell, MidEdgeNormals, ShellRestState, StVK};
 
 const FACES: usize = 100_000;
 
 fn cantilever(solver: StepSolver) -> ShellSimulation {
-    let n = ((FACES / 2) as f64).sqrt().round() as usize;
-    let mesh = generators::grid(1.0, 1.0, n, n, DiagonalPattern::Fixed).unwrap();
-    let rest = ShellRestState::from_rest_mesh(
-        &mesh,
-        MidEdgeNormals::AreaWeighted,
-        1e-3,
-        StVK::new(1e6, 0.3),
-    )
-    .unwrap();
-    let pinned: Vec<usize> = (0..mesh.num_vertices())
-        .filter(|&v| mesh.positions()[v].x == 0.0)
-        .collect();
-    let energy = KoiterShell::new(&mesh, rest, MidEdgeNormals::AreaWeighted);
     let options = ShellOptions {
-        gravity: Vector3::new(0.0, 0.0, -9.81),
         solver,
         ..ShellOptions::default()
     };
-    let x = mesh.flat_positions();
-    ShellSimulation::try_new(mesh, energy, x, &pinned, options).unwrap()
+    benchmark::cantilever(FACES, options).unwrap()
 }
 
 fn solvers() -> [(&'static str, StepSolver); 2] {

@@ -10,6 +10,9 @@
 //! - [`Globe`]: the dynamic disk-to-sphere run on the same disk (thesis
 //!   Table 2.4's "Globe": 5k vertices, Δt = 10⁻⁴ s), for the time of a
 //!   whole implicit Euler step.
+//! - [`cantilever`]: a square plate pinned along one edge, falling under
+//!   gravity (time steps, Newton against L-BFGS, with and without
+//!   self-contact).
 
 use geom_common::assembly::{Assembler, HessianPattern, PsdProjection};
 use geom_common::generators::{self, DiagonalPattern};
@@ -20,6 +23,33 @@ use crate::dynamics::{ShellOptions, ShellSimulation, StepReport};
 use crate::error::Result;
 use crate::growth::{RestForms, RestInterpolation, StereographicSphere};
 use crate::{KoiterShell, MidEdgeNormals, ShellRestState, StVK};
+
+/// A 1 m square of about `faces` faces (h = 1 mm, E = 10⁶, ν = 0.3,
+/// ρ = 1000), its x = 0 edge pinned, under gravity, with `options` for the
+/// rest (gravity is set here).
+///
+/// # Errors
+/// Mesh generation, rest-state or simulation errors.
+pub fn cantilever(faces: usize, options: ShellOptions) -> Result<ShellSimulation> {
+    let n = ((faces / 2) as f64).sqrt().round() as usize;
+    let mesh = generators::grid(1.0, 1.0, n, n, DiagonalPattern::Fixed)?;
+    let rest = ShellRestState::from_rest_mesh(
+        &mesh,
+        MidEdgeNormals::AreaWeighted,
+        1e-3,
+        StVK::new(1e6, 0.3),
+    )?;
+    let pinned: Vec<usize> = (0..mesh.num_vertices())
+        .filter(|&v| mesh.positions()[v].x == 0.0)
+        .collect();
+    let energy = KoiterShell::new(&mesh, rest, MidEdgeNormals::AreaWeighted);
+    let options = ShellOptions {
+        gravity: nalgebra::Vector3::new(0.0, 0.0, -9.81),
+        ..options
+    };
+    let x = mesh.flat_positions();
+    ShellSimulation::try_new(mesh, energy, x, &pinned, options)
+}
 
 /// An energy with the point it is evaluated at.
 #[derive(Debug)]

@@ -2,12 +2,13 @@
 //! distance of each other while the vertices move from `x0` to `x1`.
 //!
 //! Every vertex, edge and face gets the box around its positions at both
-//! ends, grown by the distance; boxes are binned in a uniform hash grid whose
-//! cell is the mean box size. A vertex and a face that does not contain it,
+//! ends, grown by the distance; boxes are binned in a uniform grid whose
+//! cell is the mean box size (coarser if the grid would have more than
+//! eight cells per box). A vertex and a face that does not contain it,
 //! or two edges without a common vertex, whose boxes overlap form a candidate
 //! pair. The list is sorted, so it does not depend on the binning order.
 
-use std::collections::HashMap;
+use rayon::prelude::*;
 
 use super::distance::PairKind;
 
@@ -49,42 +50,93 @@ impl Aabb {
     }
 }
 
-/// A uniform grid of boxes, hashed by integer cell.
+/// At most this many grid cells per binned box: a larger grid's cells are
+/// made coarser.
+const CELLS_PER_BOX: usize = 8;
+
+/// A uniform grid over the binned boxes' extent; each cell lists the boxes
+/// that cover it (compressed rows, built by counting).
 struct Grid {
+    origin: [f64; 3],
     cell: f64,
-    bins: HashMap<[i64; 3], Vec<usize>>,
+    dims: [usize; 3],
+    starts: Vec<usize>,
+    items: Vec<usize>,
 }
 
 impl Grid {
     fn new(boxes: &[Aabb], cell: f64) -> Self {
-        let mut bins: HashMap<[i64; 3], Vec<usize>> = HashMap::new();
-        for (i, b) in boxes.iter().enumerate() {
-            for_cells(cell, b, |key| bins.entry(key).or_default().push(i));
+        let mut origin = [f64::INFINITY; 3];
+        let mut top = [f64::NEG_INFINITY; 3];
+        for b in boxes {
+            for d in 0..3 {
+                origin[d] = origin[d].min(b.min[d]);
+                top[d] = top[d].max(b.max[d]);
+            }
         }
-        Grid { cell, bins }
+        let mut cell = cell;
+        let dims = loop {
+            let dims = [0, 1, 2].map(|d| ((top[d] - origin[d]) / cell) as usize + 1);
+            if dims.iter().product::<usize>() <= CELLS_PER_BOX * boxes.len().max(1) {
+                break dims;
+            }
+            cell *= 2.0;
+        };
+        let mut grid = Grid {
+            origin,
+            cell,
+            dims,
+            starts: vec![0; dims.iter().product::<usize>() + 1],
+            items: Vec::new(),
+        };
+        let mut counts = vec![0usize; grid.starts.len()];
+        for b in boxes {
+            grid.for_cells(b, |c| counts[c + 1] += 1);
+        }
+        for c in 1..counts.len() {
+            counts[c] += counts[c - 1];
+        }
+        grid.starts.copy_from_slice(&counts);
+        grid.items = vec![0; *counts.last().unwrap_or(&0)];
+        for (i, b) in boxes.iter().enumerate() {
+            let (starts, items) = (&mut counts, &mut grid.items);
+            for_cells(&grid.origin, grid.cell, &grid.dims, b, |c| {
+                items[starts[c]] = i;
+                starts[c] += 1;
+            });
+        }
+        grid
     }
 
-    /// Indices of the boxes binned in the cells `b` covers, sorted.
+    fn for_cells(&self, b: &Aabb, f: impl FnMut(usize)) {
+        for_cells(&self.origin, self.cell, &self.dims, b, f);
+    }
+
+    /// Indices of the binned boxes in the cells `b` covers, sorted.
     fn near(&self, b: &Aabb, out: &mut Vec<usize>) {
         out.clear();
-        for_cells(self.cell, b, |key| {
-            if let Some(bin) = self.bins.get(&key) {
-                out.extend_from_slice(bin);
-            }
+        self.for_cells(b, |c| {
+            out.extend_from_slice(&self.items[self.starts[c]..self.starts[c + 1]])
         });
         out.sort_unstable();
         out.dedup();
     }
 }
 
-/// Calls `f` on every cell of size `cell` that box `b` covers.
-fn for_cells(cell: f64, b: &Aabb, mut f: impl FnMut([i64; 3])) {
-    let lo = b.min.map(|m| (m / cell).floor() as i64);
-    let hi = b.max.map(|m| (m / cell).floor() as i64);
-    for i in lo[0]..=hi[0] {
+/// Calls `f` on the index of every cell of the grid (`origin`, `cell`,
+/// `dims`) that box `b` covers; cells outside the grid are skipped.
+fn for_cells(origin: &[f64; 3], cell: f64, dims: &[usize; 3], b: &Aabb, mut f: impl FnMut(usize)) {
+    let index = |x: f64, d: usize| ((x - origin[d]) / cell).floor();
+    let lo = [0, 1, 2].map(|d| index(b.min[d], d).max(0.0) as usize);
+    let hi = [0, 1, 2].map(|d| (index(b.max[d], d) as isize).min(dims[d] as isize - 1));
+    if (0..3).any(|d| hi[d] < lo[d] as isize) {
+        return;
+    }
+    let hi = hi.map(|h| h as usize);
+    for k in lo[2]..=hi[2] {
         for j in lo[1]..=hi[1] {
-            for k in lo[2]..=hi[2] {
-                f([i, j, k]);
+            for i in lo[0]..=hi[0] {
+                f(i + dims[0] * (j + dims[1] * k));
             }
         }
     }
@@ -116,35 +168,52 @@ pub fn candidate_pairs(
     if !(cell.is_finite() && cell > 0.0) {
         return Vec::new();
     }
-    let mut pairs = Vec::new();
-    let mut near = Vec::new();
+    // In parallel per vertex and per edge; rayon's collect keeps the order.
     let face_grid = Grid::new(&face_boxes, cell);
-    for (v, vb) in vertex_boxes.iter().enumerate() {
-        face_grid.near(vb, &mut near);
-        for &f in &near {
-            let [a, b, c] = faces[f];
-            if v != a && v != b && v != c && vb.overlaps(&face_boxes[f]) {
-                pairs.push(ContactPair {
-                    kind: PairKind::PointTriangle,
-                    vertices: [v, a, b, c],
-                });
-            }
-        }
-    }
+    let mut pairs: Vec<ContactPair> = vertex_boxes
+        .par_iter()
+        .enumerate()
+        .map_init(Vec::new, |near, (v, vb)| {
+            face_grid.near(vb, near);
+            near.iter()
+                .filter(|&&f| !faces[f].contains(&v) && vb.overlaps(&face_boxes[f]))
+                .map(|&f| {
+                    let [a, b, c] = faces[f];
+                    ContactPair {
+                        kind: PairKind::PointTriangle,
+                        vertices: [v, a, b, c],
+                    }
+                })
+                .collect::<Vec<_>>()
+        })
+        .flatten_iter()
+        .collect();
     let edge_grid = Grid::new(&edge_boxes, cell);
-    for (e, eb) in edge_boxes.iter().enumerate() {
-        edge_grid.near(eb, &mut near);
-        let [a, b] = edges[e];
-        for &g in near.iter().filter(|&&g| g > e) {
-            let [c, d] = edges[g];
-            if a != c && a != d && b != c && b != d && eb.overlaps(&edge_boxes[g]) {
-                pairs.push(ContactPair {
-                    kind: PairKind::EdgeEdge,
-                    vertices: [a, b, c, d],
-                });
-            }
-        }
-    }
+    let edge_pairs: Vec<ContactPair> = edge_boxes
+        .par_iter()
+        .enumerate()
+        .map_init(Vec::new, |near, (e, eb)| {
+            edge_grid.near(eb, near);
+            let [a, b] = edges[e];
+            near.iter()
+                .filter(|&&g| {
+                    g > e
+                        && !edges[g].contains(&a)
+                        && !edges[g].contains(&b)
+                        && eb.overlaps(&edge_boxes[g])
+                })
+                .map(|&g| {
+                    let [c, d] = edges[g];
+                    ContactPair {
+                        kind: PairKind::EdgeEdge,
+                        vertices: [a, b, c, d],
+                    }
+                })
+                .collect::<Vec<_>>()
+        })
+        .flatten_iter()
+        .collect();
+    pairs.extend(edge_pairs);
     pairs.sort_unstable();
     pairs
 }

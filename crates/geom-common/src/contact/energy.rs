@@ -16,6 +16,7 @@
 //! follow and are not read.
 
 use nalgebra::DMatrixViewMut;
+use rayon::prelude::*;
 
 use super::barrier::Barrier;
 use super::candidates::{ContactPair, candidate_pairs};
@@ -107,7 +108,7 @@ impl SelfContact {
     ) -> Vec<ContactPair> {
         let distance = margin * self.activation;
         candidate_pairs(faces, edges, x0, x1, distance)
-            .into_iter()
+            .into_par_iter()
             .filter(|p| {
                 let (a, da) = local(p, x0, x1);
                 additive_ccd(p.kind, &a, &da, distance, 1.0) < 1.0
