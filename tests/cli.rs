@@ -1,13 +1,34 @@
 //! `dreb validate` and `dreb run` on scene files: good scenes pass, bad ones
 //! give a clear message and a non-zero exit code, never a panic.
 
-use dreb_tests::{dreb, dreb_in, test_scene};
+use dreb_tests::{dreb, dreb_in, repo_root, test_scene};
 
 fn validate(scene: &str, extra: &[&str]) -> dreb_tests::Output {
     let path = test_scene(scene);
     let mut args = vec!["validate", path.to_str().expect("UTF-8 path")];
     args.extend_from_slice(extra);
     dreb(&args)
+}
+
+#[test]
+fn every_shipped_scene_validates() {
+    let mut scenes: Vec<_> = std::fs::read_dir(repo_root().join("scenes"))
+        .expect("scenes/ exists")
+        .map(|e| e.expect("readable entry").path())
+        .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+        .collect();
+    scenes.sort();
+    assert!(scenes.len() >= 20, "{} scenes", scenes.len());
+    for scene in &scenes {
+        let out = dreb(&["validate", scene.to_str().expect("UTF-8 path")]);
+        out.expect_code(0);
+        assert!(
+            out.stdout.contains(": valid "),
+            "{}: {}",
+            scene.display(),
+            out.stdout
+        );
+    }
 }
 
 #[test]

@@ -593,7 +593,13 @@ impl ShellSimulation {
             let contact = self.contact.as_mut().expect("called with self-contact");
             let faces = self.mesh.faces();
             let edges = self.mesh.topology().edges();
-            let extra = contact.missing_pairs(faces, edges, &start[..n3], &x[..n3]);
+            let mut extra = contact.missing_pairs(faces, edges, &start[..n3], &x[..n3]);
+            if extra.is_empty() {
+                // Unlisted pairs were checked along the straight path, listed
+                // ones along Newton's; an end state with an edge through a
+                // face shows that the two paths together let a pair touch.
+                extra = contact.pairs_of_crossings(faces, edges, &x[..n3]);
+            }
             if extra.is_empty() {
                 return Ok(report);
             }

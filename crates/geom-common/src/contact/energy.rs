@@ -25,6 +25,7 @@ use super::distance::{
     PairKind, edge_mollifier_derivatives, edge_mollifier_generic, squared_distance,
     squared_distance_derivatives,
 };
+use super::intersections::edge_face_crossings;
 use crate::assembly::ElementEnergy;
 use crate::autodiff::Derivatives12;
 
@@ -159,6 +160,42 @@ impl SelfContact {
             .into_iter()
             .filter(|p| self.pairs.binary_search(p).is_err())
             .collect()
+    }
+
+    /// The pairs, not in the list, through which edges of the mesh at `x`
+    /// came to cross faces (see [`edge_face_crossings`]): for an edge p–q
+    /// through face a, b, c, the vertex–face pairs of p and q with the face
+    /// and the edge–edge pairs of p–q with the face's edges. A solve that
+    /// ends with crossings must have let one of these touch on its way.
+    pub fn pairs_of_crossings(
+        &self,
+        faces: &[[usize; 3]],
+        edges: &[[usize; 2]],
+        x: &[f64],
+    ) -> Vec<ContactPair> {
+        let mut pairs = Vec::new();
+        for (e, f) in edge_face_crossings(faces, edges, x) {
+            let [p, q] = edges[e];
+            let [a, b, c] = faces[f];
+            for v in [p, q] {
+                pairs.push(ContactPair {
+                    kind: PairKind::PointTriangle,
+                    vertices: [v, a, b, c],
+                });
+            }
+            for [u, w] in [[a, b], [b, c], [c, a]] {
+                if ![u, w].contains(&p) && ![u, w].contains(&q) {
+                    pairs.push(ContactPair {
+                        kind: PairKind::EdgeEdge,
+                        vertices: [p, q, u, w],
+                    });
+                }
+            }
+        }
+        pairs.sort_unstable();
+        pairs.dedup();
+        pairs.retain(|p| self.pairs.binary_search(p).is_err());
+        pairs
     }
 
     /// The closest of the pairs at `x` and its distance (`None` without
