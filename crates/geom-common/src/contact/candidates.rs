@@ -22,6 +22,21 @@ pub struct ContactPair {
     pub vertices: [usize; 4],
 }
 
+impl ContactPair {
+    /// The pair of edges `e0` and `e1` in one canonical order (each edge's
+    /// vertices ascending, the smaller edge first), so that a pair found
+    /// twice is one element.
+    pub fn edge_edge(e0: [usize; 2], e1: [usize; 2]) -> Self {
+        let sorted = |[a, b]: [usize; 2]| if a < b { [a, b] } else { [b, a] };
+        let (e0, e1) = (sorted(e0), sorted(e1));
+        let (first, second) = if e0 <= e1 { (e0, e1) } else { (e1, e0) };
+        Self {
+            kind: PairKind::EdgeEdge,
+            vertices: [first[0], first[1], second[0], second[1]],
+        }
+    }
+}
+
 #[derive(Clone, Copy)]
 struct Aabb {
     min: [f64; 3],
@@ -202,13 +217,7 @@ pub fn candidate_pairs(
                         && !edges[g].contains(&b)
                         && eb.overlaps(&edge_boxes[g])
                 })
-                .map(|&g| {
-                    let [c, d] = edges[g];
-                    ContactPair {
-                        kind: PairKind::EdgeEdge,
-                        vertices: [a, b, c, d],
-                    }
-                })
+                .map(|&g| ContactPair::edge_edge([a, b], edges[g]))
                 .collect::<Vec<_>>()
         })
         .flatten_iter()

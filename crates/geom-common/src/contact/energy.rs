@@ -185,10 +185,7 @@ impl SelfContact {
             }
             for [u, w] in [[a, b], [b, c], [c, a]] {
                 if ![u, w].contains(&p) && ![u, w].contains(&q) {
-                    pairs.push(ContactPair {
-                        kind: PairKind::EdgeEdge,
-                        vertices: [p, q, u, w],
-                    });
+                    pairs.push(ContactPair::edge_edge([p, q], [u, w]));
                 }
             }
         }

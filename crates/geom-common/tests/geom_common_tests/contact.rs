@@ -266,10 +266,7 @@ fn the_broad_phase_finds_every_pair_closer_than_the_distance() {
                 let vertices = [e[0], e[1], g[0], g[1]];
                 let a = local(vertices);
                 if squared_distance(PairKind::EdgeEdge.classify(&a), &a) < distance * distance {
-                    close.push(ContactPair {
-                        kind: PairKind::EdgeEdge,
-                        vertices,
-                    });
+                    close.push(ContactPair::edge_edge(*e, *g));
                 }
             }
         }
@@ -341,4 +338,30 @@ fn an_edge_through_a_face_is_a_crossing() {
             .missing_pairs(mesh.faces(), edges, &lifted, &x)
             .is_empty()
     );
+    // The pairs through which the crossings came: for edge 3–4 through face
+    // 0, its two vertex–face pairs and three edge–edge pairs (likewise for
+    // edge 1–2 through face 1), less those already listed.
+    let empty = SelfContact::new(0.1, 1.0);
+    let through = empty.pairs_of_crossings(mesh.faces(), edges, &x);
+    // Edges 1–2 and 3–4 make one pair however they were found.
+    assert_eq!(through.len(), 9);
+    for vertices in [[3, 0, 1, 2], [4, 0, 1, 2], [1, 3, 4, 5], [2, 3, 4, 5]] {
+        let p = ContactPair {
+            kind: PairKind::PointTriangle,
+            vertices,
+        };
+        assert!(through.contains(&p), "{p:?}");
+    }
+    assert!(through.contains(&ContactPair::edge_edge([4, 3], [2, 1])));
+    assert_eq!(
+        ContactPair::edge_edge([4, 3], [2, 1]).vertices,
+        [1, 2, 3, 4]
+    );
+    let listed = contact.pairs_of_crossings(mesh.faces(), edges, &x);
+    assert!(
+        listed
+            .iter()
+            .all(|p| contact.pairs().binary_search(p).is_err())
+    );
+    assert!(listed.len() < through.len());
 }
