@@ -34,11 +34,11 @@ use crate::autodiff::Derivatives12;
 const PREDICTION_MARGIN: f64 = 2.0;
 
 /// A list grown by [`SelfContact::update_for_motion`] is cut back to the
-/// pairs needed when it exceeds this multiple of them (plus
-/// [`LIST_SLACK_PAIRS`]).
+/// pairs needed when it exceeds this multiple of them plus
+/// [`LIST_SLACK_PER_VERTEX`] pairs per mesh vertex.
 const LIST_SLACK_FACTOR: usize = 4;
 /// See [`LIST_SLACK_FACTOR`].
-const LIST_SLACK_PAIRS: usize = 256;
+const LIST_SLACK_PER_VERTEX: usize = 4;
 
 /// CCD looks this far along a search direction; a step beyond it is free.
 const CCD_HORIZON: f64 = 2.0;
@@ -121,8 +121,9 @@ impl SelfContact {
     /// that may come within 2 d̂ on the way. The list is kept if it already
     /// holds them all (so the Hessian pattern does not change); otherwise
     /// the new ones are added, and pairs no longer needed are dropped only
-    /// when the list has grown to several times the needed ones, so that
-    /// pairs hovering near 2 d̂ do not change the pattern at every step.
+    /// when the list has grown past four times the needed ones plus four per
+    /// vertex, so that pairs hovering near 2 d̂, or added once by
+    /// [`Self::missing_pairs`], do not change the pattern at every step.
     /// Returns whether the list changed.
     pub fn update_for_motion(
         &mut self,
@@ -135,7 +136,7 @@ impl SelfContact {
         if needed.iter().all(|p| self.pairs.binary_search(p).is_ok()) {
             return false;
         }
-        let limit = LIST_SLACK_FACTOR * needed.len() + LIST_SLACK_PAIRS;
+        let limit = LIST_SLACK_FACTOR * needed.len() + LIST_SLACK_PER_VERTEX * (x0.len() / 3);
         if self.pairs.len() + needed.len() <= limit {
             let mut pairs = needed;
             pairs.extend_from_slice(&self.pairs);
