@@ -30,6 +30,13 @@
 //! fails is retried as two steps of half the length, recursively, down to
 //! Δt/2^k; [`ShellSimulation::step_with`] lets the caller update the rest
 //! state at the end time of every sub-step (a growth ramp).
+//!
+//! ## Self-contact
+//! With [`ShellOptions::self_contact`], Φ also holds the barrier of
+//! [`geom_common::contact`] over a list of vertex–face and edge–edge pairs,
+//! and every Newton step is bounded by CCD on them. The list is chosen for
+//! the motion to the explicit guess and checked against the state that
+//! came out ([`crate::self_contact`]).
 
 use geom_common::TriMesh;
 use geom_common::assembly::{Assembler, ElementEnergy, HessianPattern, PsdProjection};
@@ -171,7 +178,7 @@ pub struct ContactCounts {
     /// pair list changed.
     pub pattern_rebuilds: usize,
     /// Solves repeated because the end state brought unlisted pairs within
-    /// d̂.
+    /// d̂ or left an edge through a face.
     pub repeated_solves: usize,
 }
 
@@ -554,8 +561,9 @@ impl ShellSimulation {
     /// solve). The pairs are chosen for the straight motion to the guess;
     /// Newton starts on that path short of the first contact; if the state it
     /// ends at brought pairs outside the list within d̂ on the straight path
-    /// from the current state, they are added and the solve starts again
-    /// (at most [`MAX_CONTACT_ROUNDS`] times).
+    /// from the current state, or has an edge through a face, those pairs are
+    /// added and the solve starts again (at most [`MAX_CONTACT_ROUNDS`]
+    /// times).
     fn minimize_with_contact(
         &mut self,
         x: &mut [f64],

@@ -9,7 +9,9 @@
 //! barrier acts below a distance d̂ and is infinite at contact; each Newton
 //! step is shortened by continuous collision detection so that no pair
 //! touches, and each step's pairs are chosen for the motion from the last
-//! state to the explicit guess and checked against the motion that came out
+//! state to the explicit guess and checked against the state that came out:
+//! pairs that came within d̂ on the straight path, or an edge through a face,
+//! send the step back to be solved with them
 //! ([`crate::dynamics::ShellSimulation`]).
 
 use crate::error::{Result, ShellError};
