@@ -31,6 +31,21 @@ use crate::{KoiterShell, MidEdgeNormals, ShellRestState, StVK};
 /// # Errors
 /// Mesh generation, rest-state or simulation errors.
 pub fn cantilever(faces: usize, options: ShellOptions) -> Result<ShellSimulation> {
+    let (mesh, energy) = unit_plate(faces)?;
+    let pinned: Vec<usize> = (0..mesh.num_vertices())
+        .filter(|&v| mesh.positions()[v].x == 0.0)
+        .collect();
+    let options = ShellOptions {
+        gravity: nalgebra::Vector3::new(0.0, 0.0, -9.81),
+        ..options
+    };
+    let x = mesh.flat_positions();
+    ShellSimulation::try_new(mesh, energy, x, &pinned, options)
+}
+
+/// The unit square grid of about `faces` faces (fixed diagonals) and its
+/// flat-rest Koiter energy: h = 1 mm, E = 10⁶, ν = 0.3.
+fn unit_plate(faces: usize) -> Result<(geom_common::TriMesh, KoiterShell)> {
     let n = ((faces / 2) as f64).sqrt().round() as usize;
     let mesh = generators::grid(1.0, 1.0, n, n, DiagonalPattern::Fixed)?;
     let rest = ShellRestState::from_rest_mesh(
@@ -39,16 +54,8 @@ pub fn cantilever(faces: usize, options: ShellOptions) -> Result<ShellSimulation
         1e-3,
         StVK::new(1e6, 0.3),
     )?;
-    let pinned: Vec<usize> = (0..mesh.num_vertices())
-        .filter(|&v| mesh.positions()[v].x == 0.0)
-        .collect();
     let energy = KoiterShell::new(&mesh, rest, MidEdgeNormals::AreaWeighted);
-    let options = ShellOptions {
-        gravity: nalgebra::Vector3::new(0.0, 0.0, -9.81),
-        ..options
-    };
-    let x = mesh.flat_positions();
-    ShellSimulation::try_new(mesh, energy, x, &pinned, options)
+    Ok((mesh, energy))
 }
 
 /// An energy with the point it is evaluated at.
@@ -70,21 +77,14 @@ pub struct Case {
 /// # Errors
 /// Mesh generation or rest-state errors (`faces` too small).
 pub fn bent_grid(faces: usize) -> Result<Case> {
-    let n = ((faces / 2) as f64).sqrt().round() as usize;
-    let mesh = generators::grid(1.0, 1.0, n, n, DiagonalPattern::Fixed)?;
+    let (mesh, energy) = unit_plate(faces)?;
     let x = mesh
         .positions()
         .iter()
         .flat_map(|p| [p.x, p.y, 0.2 * (3.0 * p.x).sin() * (2.0 * p.y).cos()])
         .collect();
-    let rest = ShellRestState::from_rest_mesh(
-        &mesh,
-        MidEdgeNormals::AreaWeighted,
-        1e-3,
-        StVK::new(1e6, 0.3),
-    )?;
     Ok(Case {
-        energy: KoiterShell::new(&mesh, rest, MidEdgeNormals::AreaWeighted),
+        energy,
         x,
         faces: mesh.num_faces(),
         vertices: mesh.num_vertices(),

@@ -234,21 +234,20 @@ impl ShellSimulation {
             None => None,
             Some(settings) => Some(initial_contact(&mesh, &initial, settings.validated()?)?),
         };
-        let step = StepEnergy {
-            elastic: &elastic,
-            damping: None,
-            inertia: &inertia,
-            contact: contact.as_ref(),
-        };
-        let pattern = HessianPattern::with_removed_dofs(&step, elastic.num_dofs(), &removed);
-        let minimizer = StepMinimizer::try_new(options.solver, &pattern)?;
+        let (assembler, minimizer) = step_solver_for(
+            &elastic,
+            &inertia,
+            contact.as_ref(),
+            &removed,
+            options.solver,
+        )?;
         Ok(Self {
             mesh,
             inertia,
             velocities: vec![0.0; initial.len()],
             dofs: elastic.initial_dofs(&initial),
             elastic,
-            assembler: Assembler::new(pattern),
+            assembler,
             minimizer,
             options,
             time: 0.0,
@@ -273,16 +272,13 @@ impl ShellSimulation {
     /// Rebuilds the Hessian pattern and the minimiser (with its symbolic
     /// factorisation) after the contact pairs changed.
     fn rebuild_pattern(&mut self) -> Result<()> {
-        let step = StepEnergy {
-            elastic: &self.elastic,
-            damping: None,
-            inertia: &self.inertia,
-            contact: self.contact.as_ref(),
-        };
-        let pattern =
-            HessianPattern::with_removed_dofs(&step, self.elastic.num_dofs(), &self.removed);
-        self.minimizer = StepMinimizer::try_new(self.options.solver, &pattern)?;
-        self.assembler = Assembler::new(pattern);
+        (self.assembler, self.minimizer) = step_solver_for(
+            &self.elastic,
+            &self.inertia,
+            self.contact.as_ref(),
+            &self.removed,
+            self.options.solver,
+        )?;
         self.contact_counts.pattern_rebuilds += 1;
         Ok(())
     }
@@ -572,16 +568,15 @@ impl ShellSimulation {
     ) -> Result<NewtonReport> {
         let n3 = 3 * self.mesh.num_vertices();
         let start = self.dofs.clone();
-        let guess = x.to_vec();
+        let direction: Vec<f64> = x.iter().zip(&start).map(|(g, s)| g - s).collect();
         let faces = self.mesh.faces();
         let edges = self.mesh.topology().edges();
         let contact = self.contact.as_mut().expect("called with self-contact");
-        if contact.update_for_motion(faces, edges, &start[..n3], &guess[..n3]) {
+        if contact.update_for_motion(faces, edges, &start[..n3], &x[..n3]) {
             self.rebuild_pattern()?;
         }
         let mut missing = 0;
         for _ in 0..MAX_CONTACT_ROUNDS {
-            let direction: Vec<f64> = guess.iter().zip(&start).map(|(g, s)| g - s).collect();
             let energy = StepEnergy {
                 elastic: &self.elastic,
                 damping: None,
@@ -613,9 +608,7 @@ impl ShellSimulation {
             }
             missing = extra.len();
             self.contact_counts.repeated_solves += 1;
-            let mut pairs = contact.pairs().to_vec();
-            pairs.extend(extra);
-            contact.set_pairs(pairs);
+            contact.add_pairs(extra);
             self.rebuild_pattern()?;
         }
         Err(ShellError::SelfContactMissed {
@@ -858,9 +851,7 @@ impl ElementEnergy for StepEnergy<'_> {
         mut hess: DMatrixViewMut<'_, f64>,
     ) -> f64 {
         if let Some((c, p)) = self.contact_element(e) {
-            c.element_gradient_into(p, x_e, grad);
-            c.element_hessian_into(p, x_e, hess);
-            return c.element_value(p, x_e);
+            return c.element_value_gradient_hessian_into(p, x_e, grad, hess);
         }
         if e < self.elastic.num_elements() {
             self.elastic
@@ -950,6 +941,27 @@ impl Objective for StepObjective<'_> {
         }
         self.assembler.max_step(&self.energy, x, dx)
     }
+}
+
+/// The assembler and minimiser of the step solves: the pattern of Φ's
+/// stencils (damping shares the elastic ones) with the `removed` DOFs, and
+/// its symbolic factorisation.
+fn step_solver_for(
+    elastic: &KoiterShell,
+    inertia: &Inertia,
+    contact: Option<&SelfContact>,
+    removed: &[usize],
+    solver: StepSolver,
+) -> Result<(Assembler, StepMinimizer)> {
+    let step = StepEnergy {
+        elastic,
+        damping: None,
+        inertia,
+        contact,
+    };
+    let pattern = HessianPattern::with_removed_dofs(&step, elastic.num_dofs(), removed);
+    let minimizer = StepMinimizer::try_new(solver, &pattern)?;
+    Ok((Assembler::new(pattern), minimizer))
 }
 
 /// The self-contact energy of `settings` for a shell starting at `initial`,

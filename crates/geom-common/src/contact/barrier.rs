@@ -12,6 +12,7 @@
 /// The barrier b(s) for a given activation distance d̂.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Barrier {
+    activation: f64,
     squared_activation: f64,
 }
 
@@ -19,8 +20,14 @@ impl Barrier {
     /// The barrier that acts below distance `activation` = d̂ > 0.
     pub fn new(activation: f64) -> Self {
         Self {
+            activation,
             squared_activation: activation * activation,
         }
+    }
+
+    /// d̂.
+    pub fn activation(&self) -> f64 {
+        self.activation
     }
 
     /// ŝ = d̂².

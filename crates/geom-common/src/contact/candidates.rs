@@ -10,7 +10,7 @@
 
 use rayon::prelude::*;
 
-use super::distance::PairKind;
+use super::distance::{PairKind, squared_distance};
 
 /// A contact pair: a vertex and a face `[p, a, b, c]`, or two edges
 /// `[a, b, c, d]`, by global vertex index.
@@ -23,6 +23,24 @@ pub struct ContactPair {
 }
 
 impl ContactPair {
+    /// Vertex `v` and the face with vertices `face` (in the mesh's order).
+    pub fn point_triangle(v: usize, face: [usize; 3]) -> Self {
+        Self {
+            kind: PairKind::PointTriangle,
+            vertices: [v, face[0], face[1], face[2]],
+        }
+    }
+
+    /// The pair's twelve coordinates in the flat positions `x`.
+    pub fn coordinates(&self, x: &[f64]) -> [f64; 12] {
+        std::array::from_fn(|i| x[3 * self.vertices[i / 3] + i % 3])
+    }
+
+    /// The pair's squared distance at `x`.
+    pub fn squared_distance(&self, x: &[f64]) -> f64 {
+        let a = self.coordinates(x);
+        squared_distance(self.kind.classify(&a), &a)
+    }
     /// The pair of edges `e0` and `e1` in one canonical order (each edge's
     /// vertices ascending, the smaller edge first), so that a pair found
     /// twice is one element.
@@ -183,46 +201,20 @@ pub fn candidate_pairs(
     if !(cell.is_finite() && cell > 0.0) {
         return Vec::new();
     }
-    // In parallel per vertex and per edge; rayon's collect keeps the order.
     let face_grid = Grid::new(&face_boxes, cell);
-    let mut pairs: Vec<ContactPair> = vertex_boxes
-        .par_iter()
-        .enumerate()
-        .map_init(Vec::new, |near, (v, vb)| {
-            face_grid.near(vb, near);
-            near.iter()
-                .filter(|&&f| !faces[f].contains(&v) && vb.overlaps(&face_boxes[f]))
-                .map(|&f| {
-                    let [a, b, c] = faces[f];
-                    ContactPair {
-                        kind: PairKind::PointTriangle,
-                        vertices: [v, a, b, c],
-                    }
-                })
-                .collect::<Vec<_>>()
-        })
-        .flatten_iter()
-        .collect();
+    let mut pairs = near_pairs(&face_grid, &vertex_boxes, |v, f| {
+        (!faces[f].contains(&v) && vertex_boxes[v].overlaps(&face_boxes[f]))
+            .then(|| ContactPair::point_triangle(v, faces[f]))
+    });
     let edge_grid = Grid::new(&edge_boxes, cell);
-    let edge_pairs: Vec<ContactPair> = edge_boxes
-        .par_iter()
-        .enumerate()
-        .map_init(Vec::new, |near, (e, eb)| {
-            edge_grid.near(eb, near);
-            let [a, b] = edges[e];
-            near.iter()
-                .filter(|&&g| {
-                    g > e
-                        && !edges[g].contains(&a)
-                        && !edges[g].contains(&b)
-                        && eb.overlaps(&edge_boxes[g])
-                })
-                .map(|&g| ContactPair::edge_edge([a, b], edges[g]))
-                .collect::<Vec<_>>()
-        })
-        .flatten_iter()
-        .collect();
-    pairs.extend(edge_pairs);
+    pairs.extend(near_pairs(&edge_grid, &edge_boxes, |e, g| {
+        let [a, b] = edges[e];
+        (g > e
+            && !edges[g].contains(&a)
+            && !edges[g].contains(&b)
+            && edge_boxes[e].overlaps(&edge_boxes[g]))
+        .then(|| ContactPair::edge_edge(edges[e], edges[g]))
+    }));
     pairs.sort_unstable();
     pairs
 }
@@ -240,19 +232,41 @@ pub(super) fn overlapping_edge_faces(
     if !(cell.is_finite() && cell > 0.0) {
         return Vec::new();
     }
+    let edge_boxes: Vec<Aabb> = edges.iter().map(|e| Aabb::around(e, x, x, grow)).collect();
     let grid = Grid::new(&face_boxes, cell);
-    let mut near = Vec::new();
-    let mut out = Vec::new();
-    for (e, edge) in edges.iter().enumerate() {
-        let eb = Aabb::around(edge, x, x, grow);
-        grid.near(&eb, &mut near);
-        for &f in &near {
-            if !faces[f].iter().any(|v| edge.contains(v)) && eb.overlaps(&face_boxes[f]) {
-                out.push((e, f));
-            }
-        }
-    }
+    let mut out = near_pairs(&grid, &edge_boxes, |e, f| {
+        (!faces[f].iter().any(|v| edges[e].contains(v)) && edge_boxes[e].overlaps(&face_boxes[f]))
+            .then_some((e, f))
+    });
+    out.sort_unstable();
     out
+}
+
+/// For every box `i` of `queries`, in parallel, `pair(i, j)` for each box
+/// `j` binned in `grid` near it, where that is `Some`. Each thread reuses one
+/// query buffer; the order of the result depends on the threads' splits, so
+/// callers sort it.
+fn near_pairs<T: Send>(
+    grid: &Grid,
+    queries: &[Aabb],
+    pair: impl Fn(usize, usize) -> Option<T> + Sync,
+) -> Vec<T> {
+    queries
+        .par_iter()
+        .enumerate()
+        .fold(
+            || (Vec::new(), Vec::new()),
+            |(mut near, mut out), (i, q)| {
+                grid.near(q, &mut near);
+                out.extend(near.iter().filter_map(|&j| pair(i, j)));
+                (near, out)
+            },
+        )
+        .map(|(_, out)| out)
+        .reduce(Vec::new, |mut a, b| {
+            a.extend(b);
+            a
+        })
 }
 
 /// The mean of the boxes' largest side.

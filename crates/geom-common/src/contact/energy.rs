@@ -47,7 +47,6 @@ const CCD_HORIZON: f64 = 2.0;
 #[derive(Debug, Clone)]
 pub struct SelfContact {
     barrier: Barrier,
-    activation: f64,
     stiffness: f64,
     pairs: Vec<ContactPair>,
     dofs: Vec<usize>,
@@ -59,7 +58,6 @@ impl SelfContact {
     pub fn new(activation: f64, stiffness: f64) -> Self {
         Self {
             barrier: Barrier::new(activation),
-            activation,
             stiffness,
             pairs: Vec::new(),
             dofs: Vec::new(),
@@ -68,7 +66,7 @@ impl SelfContact {
 
     /// The activation distance d̂.
     pub fn activation(&self) -> f64 {
-        self.activation
+        self.barrier.activation()
     }
 
     /// The stiffness κ.
@@ -79,6 +77,11 @@ impl SelfContact {
     /// The current candidate pairs, sorted.
     pub fn pairs(&self) -> &[ContactPair] {
         &self.pairs
+    }
+
+    /// Whether `pair` is in the list.
+    pub fn holds(&self, pair: &ContactPair) -> bool {
+        self.pairs.binary_search(pair).is_ok()
     }
 
     /// Replaces the pairs by `pairs` (sorted and deduplicated here).
@@ -96,6 +99,12 @@ impl SelfContact {
         self.pairs = pairs;
     }
 
+    /// Adds `extra` to the list.
+    pub fn add_pairs(&mut self, mut extra: Vec<ContactPair>) {
+        extra.extend_from_slice(&self.pairs);
+        self.set_pairs(extra);
+    }
+
     /// The pairs of the mesh that may come within `margin` × d̂ along the
     /// straight path from `x0` to `x1` (conservatively, by broad phase and
     /// CCD).
@@ -107,7 +116,7 @@ impl SelfContact {
         x1: &[f64],
         margin: f64,
     ) -> Vec<ContactPair> {
-        let distance = margin * self.activation;
+        let distance = margin * self.activation();
         candidate_pairs(faces, edges, x0, x1, distance)
             .into_par_iter()
             .filter(|p| {
@@ -133,14 +142,12 @@ impl SelfContact {
         x1: &[f64],
     ) -> bool {
         let needed = self.pairs_near_path(faces, edges, x0, x1, PREDICTION_MARGIN);
-        if needed.iter().all(|p| self.pairs.binary_search(p).is_ok()) {
+        if needed.iter().all(|p| self.holds(p)) {
             return false;
         }
         let limit = LIST_SLACK_FACTOR * needed.len() + LIST_SLACK_PER_VERTEX * (x0.len() / 3);
         if self.pairs.len() + needed.len() <= limit {
-            let mut pairs = needed;
-            pairs.extend_from_slice(&self.pairs);
-            self.set_pairs(pairs);
+            self.add_pairs(needed);
         } else {
             self.set_pairs(needed);
         }
@@ -159,7 +166,7 @@ impl SelfContact {
     ) -> Vec<ContactPair> {
         self.pairs_near_path(faces, edges, x0, x1, 1.0)
             .into_iter()
-            .filter(|p| self.pairs.binary_search(p).is_err())
+            .filter(|p| !self.holds(p))
             .collect()
     }
 
@@ -178,12 +185,8 @@ impl SelfContact {
         for (e, f) in edge_face_crossings(faces, edges, x) {
             let [p, q] = edges[e];
             let [a, b, c] = faces[f];
-            for v in [p, q] {
-                pairs.push(ContactPair {
-                    kind: PairKind::PointTriangle,
-                    vertices: [v, a, b, c],
-                });
-            }
+            pairs.push(ContactPair::point_triangle(p, faces[f]));
+            pairs.push(ContactPair::point_triangle(q, faces[f]));
             for [u, w] in [[a, b], [b, c], [c, a]] {
                 if ![u, w].contains(&p) && ![u, w].contains(&q) {
                     pairs.push(ContactPair::edge_edge([p, q], [u, w]));
@@ -192,7 +195,7 @@ impl SelfContact {
         }
         pairs.sort_unstable();
         pairs.dedup();
-        pairs.retain(|p| self.pairs.binary_search(p).is_err());
+        pairs.retain(|p| !self.holds(p));
         pairs
     }
 
@@ -201,10 +204,7 @@ impl SelfContact {
     pub fn closest_pair(&self, x: &[f64]) -> Option<(ContactPair, f64)> {
         self.pairs
             .iter()
-            .map(|p| {
-                let (a, _) = local(p, x, x);
-                (*p, squared_distance(p.kind.classify(&a), &a).sqrt())
-            })
+            .map(|p| (*p, p.squared_distance(x).sqrt()))
             .min_by(|a, b| a.1.total_cmp(&b.1))
     }
 
@@ -212,10 +212,7 @@ impl SelfContact {
     pub fn active_pairs(&self, x: &[f64]) -> usize {
         self.pairs
             .iter()
-            .filter(|p| {
-                let (a, _) = local(p, x, x);
-                squared_distance(p.kind.classify(&a), &a) < self.barrier.squared_activation()
-            })
+            .filter(|p| p.squared_distance(x) < self.barrier.squared_activation())
             .count()
     }
 
@@ -257,11 +254,8 @@ impl SelfContact {
 
 /// The twelve coordinates of pair `p` at `x0`, and its motion to `x1`.
 fn local(p: &ContactPair, x0: &[f64], x1: &[f64]) -> ([f64; 12], [f64; 12]) {
-    let at = |x: &[f64], i: usize| x[3 * p.vertices[i / 3] + i % 3];
-    (
-        std::array::from_fn(|i| at(x0, i)),
-        std::array::from_fn(|i| at(x1, i) - at(x0, i)),
-    )
+    let (a, b) = (p.coordinates(x0), p.coordinates(x1));
+    (a, std::array::from_fn(|i| b[i] - a[i]))
 }
 
 impl ElementEnergy for SelfContact {
@@ -295,6 +289,24 @@ impl ElementEnergy for SelfContact {
     fn element_hessian_into(&self, e: usize, x_e: &[f64], mut hess: DMatrixViewMut<'_, f64>) {
         if let Some(d) = self.derivatives(e, x_e) {
             hess.copy_from(&d.hessian);
+        }
+    }
+
+    /// One evaluation of [`Self::derivatives`] for all three.
+    fn element_value_gradient_hessian_into(
+        &self,
+        e: usize,
+        x_e: &[f64],
+        grad: &mut [f64],
+        mut hess: DMatrixViewMut<'_, f64>,
+    ) -> f64 {
+        match self.derivatives(e, x_e) {
+            Some(d) => {
+                grad.copy_from_slice(d.gradient.as_slice());
+                hess.copy_from(&d.hessian);
+                d.value
+            }
+            None => self.element_value(e, x_e),
         }
     }
 

@@ -114,6 +114,9 @@ fn the_barrier_is_smooth_at_activation_and_infinite_at_contact() {
     assert_eq!(barrier.value(0.0), f64::INFINITY);
     assert_eq!(barrier.value(0.0101), 0.0);
     assert_eq!(barrier.derivatives(0.02), (0.0, 0.0, 0.0));
+    // Just inside d̂ (r = 1 − 10⁻⁶) all three nearly vanish: b ~ 10⁻¹⁸,
+    // db/ds ~ 10⁻¹²/ŝ and d²b/ds² ~ 6·10⁻⁶/ŝ² = 0.06 for ŝ = 10⁻²; the
+    // bounds leave room above those.
     let (b, db, ddb) = barrier.derivatives(0.01 * (1.0 - 1e-6));
     assert!(b.abs() < 1e-15 && db.abs() < 1e-9 && ddb.abs() < 1e-3 * 1e4);
     for s in [1e-5, 1e-3, 4e-3, 9e-3] {

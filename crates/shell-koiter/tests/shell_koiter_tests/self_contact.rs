@@ -76,9 +76,9 @@ fn crossings(sim: &ShellSimulation) -> usize {
     edge_face_crossings(mesh.faces(), mesh.topology().edges(), sim.positions()).len()
 }
 
-/// The lowest point of the upper leg (rest x > 0.1 m past the half-turn).
+/// The lowest point of the upper leg (its rest vertices 2 cm or more from
+/// the half-turn).
 fn upper_leg_bottom(sim: &ShellSimulation) -> f64 {
-    let start = LEG + std::f64::consts::PI * RADIUS;
     sim.mesh()
         .positions()
         .iter()
@@ -86,7 +86,6 @@ fn upper_leg_bottom(sim: &ShellSimulation) -> f64 {
         .filter(|(rest, _)| rest.z > 1.5 * RADIUS && rest.x < LEG - 0.02)
         .map(|(_, x)| x[2])
         .fold(f64::INFINITY, f64::min)
-        .min(start)
 }
 
 #[test]
